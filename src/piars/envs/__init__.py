@@ -1,0 +1,22 @@
+"""Gymnasium registration of the piars environments.
+
+Entry points are strings, so that ``import piars`` stays cheap: PyBullet is imported only
+when an environment is made.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+# id -> (entry point, max_episode_steps or None, kwargs)
+_ENVIRONMENTS: dict[str, tuple[str, int | None, dict]] = {}
+
+
+def _register_all() -> None:
+    for env_id, (entry_point, max_steps, kwargs) in _ENVIRONMENTS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=max_steps,
+                         kwargs=kwargs)
+
+
+_register_all()
