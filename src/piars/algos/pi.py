@@ -1,0 +1,195 @@
+"""The predictive-information (PI) losses and their optimiser (paper Sec. III-B, Appendix A).
+
+For a sub-trajectory tau = (s_t, a_t..a_{t+k-1}, r_t..r_{t+k-1}, s_{t+k}):
+
+- InfoNCE on the future observation, negatives are the other futures in the batch:
+  L_nce(b) = -[f_bb - log (1/B) sum_c exp f_bc], f_bc = dot(z^past_b, z^future_c) / temperature.
+  This equals the cross-entropy of the row-softmax against the diagonal minus log B, so it lies
+  in [-log B, inf) and -L_nce is a lower bound of the mutual information I(z_t; s^v_{t+k}).
+- Reward: L_r(b) = sum_{j<k} (r_hat_{t+j} - r_{t+j})^2, r_hat from the recurrent model g.
+
+Reduction over the batch: SPEC says the total loss is summed over the batch (``reduction="sum"``,
+the default); ``"mean"`` divides by B. With Adam the two give the same updates apart from
+Adam's epsilon (Adam divides the gradient by its running RMS, so a constant factor B cancels),
+and both losses are scaled alike, so their balance does not change either. The logged values
+are per-sample means whatever the reduction, so runs with different batch sizes compare.
+
+Gradients: the past and reward branches train phi (CNNs and projection); the future branch
+sees phi_v(s^v_{t+k}) through a stop-gradient, so only h learns from it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from piars.errors import ConfigError
+from piars.nets.encoder import Encoder, init_parameters
+from piars.nets.pi_heads import PIAuxiliary
+
+REDUCTIONS = ("sum", "mean")
+
+
+@dataclass
+class PIConfig:
+    """PI settings; defaults are the paper's (k = 30 for indoor navigation)."""
+
+    k: int = 5
+    batch_size: int = 512
+    learning_rate: float = 1e-4
+    steps_per_iteration: int = 2
+    temperature: float = 1.0
+    reward_weight: float = 1.0
+    reduction: str = "sum"
+    max_grad_norm: float | None = None
+
+    def validate(self) -> None:
+        if int(self.k) < 1:
+            raise ConfigError(f"pi.k: must be an integer >= 1, got {self.k}")
+        if int(self.batch_size) < 2:
+            raise ConfigError(f"pi.batch_size: InfoNCE needs in-batch negatives, so >= 2, "
+                              f"got {self.batch_size}")
+        if not self.learning_rate > 0:
+            raise ConfigError(f"pi.learning_rate: must be > 0, got {self.learning_rate}")
+        if int(self.steps_per_iteration) < 0:
+            raise ConfigError(f"pi.steps_per_iteration: must be >= 0, "
+                              f"got {self.steps_per_iteration}")
+        if not self.temperature > 0:
+            raise ConfigError(f"pi.temperature: must be > 0, got {self.temperature}")
+        if not self.reward_weight >= 0:
+            raise ConfigError(f"pi.reward_weight: must be >= 0, got {self.reward_weight}")
+        if self.reduction not in REDUCTIONS:
+            raise ConfigError(f"pi.reduction: {self.reduction!r}; allowed: {', '.join(REDUCTIONS)}")
+        if self.max_grad_norm is not None and not self.max_grad_norm > 0:
+            raise ConfigError(f"pi.max_grad_norm: must be > 0 or null, got {self.max_grad_norm}")
+
+
+def infonce_per_sample(logits: torch.Tensor) -> torch.Tensor:
+    """(B, B) logits with positives on the diagonal -> the InfoNCE loss of each row, (B,)."""
+    batch = logits.shape[0]
+    if logits.shape != (batch, batch) or batch < 2:
+        raise ValueError(f"InfoNCE needs square logits with B >= 2, got {tuple(logits.shape)}")
+    log_mean_exp = torch.logsumexp(logits, dim=1) - math.log(batch)
+    return -(logits.diagonal() - log_mean_exp)
+
+
+def reward_per_sample(predicted: torch.Tensor, rewards: torch.Tensor) -> torch.Tensor:
+    """Sum over the k steps of the squared reward error, (B, k) -> (B,)."""
+    return ((predicted - rewards) ** 2).sum(dim=1)
+
+
+def _tensor(value: Any) -> torch.Tensor:
+    if isinstance(value, torch.Tensor):
+        return value.float()
+    return torch.as_tensor(np.asarray(value), dtype=torch.float32)
+
+
+class PITrainer:
+    """PI gradient steps on phi and the auxiliary networks, with one Adam optimiser.
+
+    ``encoder`` is shared with the policy (the same module object): a step changes the policy's
+    phi in place. The policy head is not touched. A batch is a mapping with
+    ``obs`` ({key: (B, ...)} at t), ``actions`` (B, k, A), ``rewards`` (B, k) and ``next_obs``
+    ({key: (B, ...)} at t + k), as ``ReplayBuffer.sample`` returns it.
+    """
+
+    def __init__(
+        self,
+        encoder: Encoder,
+        action_dim: int,
+        config: PIConfig,
+        generator: torch.Generator,
+    ) -> None:
+        config.validate()
+        self.config = config
+        self.encoder = encoder
+        self.action_dim = int(action_dim)
+        with torch.random.fork_rng(devices=[]):
+            self.aux = PIAuxiliary(encoder.latent_dim, encoder.future_dim, self.action_dim,
+                                   temperature=config.temperature)
+        init_parameters(self.aux, generator)
+        self.optimizer = torch.optim.Adam(self.parameters(), lr=config.learning_rate)
+        self.num_steps = 0
+
+    def parameters(self) -> list[torch.nn.Parameter]:
+        return list(self.encoder.parameters()) + list(self.aux.parameters())
+
+    def losses(self, batch: Mapping[str, Any]) -> dict[str, torch.Tensor]:
+        """Per-sample losses (B,) and the logits, with the autograd graph attached."""
+        actions = _tensor(batch["actions"])
+        rewards = _tensor(batch["rewards"])
+        if actions.dim() != 3 or actions.shape[-1] != self.action_dim:
+            raise ValueError(f"batch actions: expected (B, k, {self.action_dim}), "
+                             f"got {tuple(actions.shape)}")
+        if rewards.shape != actions.shape[:2]:
+            raise ValueError(f"batch rewards: expected {tuple(actions.shape[:2])}, "
+                             f"got {tuple(rewards.shape)}")
+        z = self.encoder(batch["obs"])
+        z_past = self.aux.past(z)
+        z_future = self.aux.future(self.encoder.future_features(batch["next_obs"]))
+        logits = self.aux.logits(z_past, z_future)
+        predicted = self.aux.reward_model.rollout(z, actions)
+        return {
+            "infonce": infonce_per_sample(logits),
+            "reward": reward_per_sample(predicted, rewards),
+            "logits": logits,
+        }
+
+    def total_loss(self, terms: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        per_sample = terms["infonce"] + self.config.reward_weight * terms["reward"]
+        return per_sample.sum() if self.config.reduction == "sum" else per_sample.mean()
+
+    def step(self, batch: Mapping[str, Any]) -> dict[str, float]:
+        """One Adam step; returns per-sample mean losses and the InfoNCE top-1 accuracy."""
+        self.encoder.train()
+        self.aux.train()
+        terms = self.losses(batch)
+        loss = self.total_loss(terms)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grad_norm = float("nan")
+        if self.config.max_grad_norm is not None:
+            grad_norm = float(torch.nn.utils.clip_grad_norm_(self.parameters(),
+                                                             self.config.max_grad_norm))
+        self.optimizer.step()
+        self.num_steps += 1
+        with torch.no_grad():
+            logits = terms["logits"]
+            accuracy = (logits.argmax(dim=1) == torch.arange(logits.shape[0])).float().mean()
+            out = {
+                "pi/infonce": float(terms["infonce"].mean()),
+                "pi/reward": float(terms["reward"].mean()),
+                "pi/total": float(terms["infonce"].mean()
+                                  + self.config.reward_weight * terms["reward"].mean()),
+                "pi/accuracy": float(accuracy),
+            }
+        if self.config.max_grad_norm is not None:
+            out["pi/grad_norm"] = grad_norm
+        return out
+
+    @torch.no_grad()
+    def evaluate(self, batch: Mapping[str, Any]) -> dict[str, float]:
+        """The same per-sample means as ``step`` without changing anything."""
+        terms = self.losses(batch)
+        return {"pi/infonce": float(terms["infonce"].mean()),
+                "pi/reward": float(terms["reward"].mean())}
+
+    def state_dict(self) -> dict[str, Any]:
+        """Encoder (shared with the policy), auxiliary nets, optimiser and step count."""
+        return {
+            "encoder": self.encoder.state_dict(),
+            "aux": self.aux.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "num_steps": self.num_steps,
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.encoder.load_state_dict(state["encoder"])
+        self.aux.load_state_dict(state["aux"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.num_steps = int(state["num_steps"])

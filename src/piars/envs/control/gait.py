@@ -1,0 +1,153 @@
+"""Periodic gait scheduler with contact-aware leg states (legs FR, FL, RR, RL).
+
+Each leg runs the same cycle of period T = stance / duty, offset by its initial phase: the leg
+is in stance while its cycle phase is below the duty factor and in swing after it. From
+`contact_check_phase` of the current stance or swing on, the measured contacts refine the
+scheduled state: a swinging foot that touches down becomes EARLY_CONTACT (and stays so for the
+rest of that swing, so a bouncing foot does not flip back to the swing controller), a stance foot
+without contact becomes LOST_CONTACT.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from piars.errors import ConfigError
+
+NUM_LEGS = 4
+# Times exactly on a phase boundary belong to the phase that starts there; without this guard
+# float round-off (0.05 + 0.25 != 0.3) would decide.
+_TIME_EPS_S = 1e-9
+
+
+class LegState(enum.IntEnum):
+    STANCE = 0
+    SWING = 1
+    EARLY_CONTACT = 2
+    LOST_CONTACT = 3
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    stance_duration_s: float
+    duty_factor: float
+    initial_phases: tuple[float, float, float, float]
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.stance_duration_s) and self.stance_duration_s > 0.0):
+            raise ConfigError(
+                f"stance_duration_s must be a positive number, got {self.stance_duration_s!r}"
+            )
+        if not (0.0 < self.duty_factor < 1.0):
+            raise ConfigError(f"duty_factor must lie in (0, 1), got {self.duty_factor!r}")
+        if len(self.initial_phases) != NUM_LEGS or not all(
+            0.0 <= p < 1.0 for p in self.initial_phases
+        ):
+            raise ConfigError(
+                f"initial_phases must be 4 values in [0, 1), got {self.initial_phases!r}"
+            )
+
+    @property
+    def cycle_duration_s(self) -> float:
+        return self.stance_duration_s / self.duty_factor
+
+    @property
+    def swing_duration_s(self) -> float:
+        return self.cycle_duration_s - self.stance_duration_s
+
+
+TROT = GaitParams(0.3, 0.6, (0.0, 0.5, 0.5, 0.0))
+WALK = GaitParams(0.75, 0.8, (0.25, 0.75, 0.5, 0.0))
+
+
+class GaitScheduler:
+    """Open-loop periodic schedule plus contact-aware refinement; `update` every control step."""
+
+    def __init__(self, params: GaitParams, contact_check_phase: float = 0.4) -> None:
+        if not (0.0 <= contact_check_phase <= 1.0):
+            raise ConfigError(
+                f"contact_check_phase must lie in [0, 1], got {contact_check_phase!r}"
+            )
+        self.params = params
+        self.contact_check_phase = float(contact_check_phase)
+        self.stance_duration_s = float(params.stance_duration_s)
+        self.swing_duration_s = float(params.swing_duration_s)
+        self._cycle_s = float(params.cycle_duration_s)
+        self._duty = float(params.duty_factor)
+        self._offsets_s = np.asarray(params.initial_phases, dtype=np.float64) * self._cycle_s
+        self.leg_states = np.zeros(NUM_LEGS, dtype=np.int64)
+        self.desired_leg_states = np.zeros(NUM_LEGS, dtype=np.int64)
+        self.normalized_phase = np.zeros(NUM_LEGS)
+        self.lifted_off = np.zeros(NUM_LEGS, dtype=bool)
+        self.time_s = 0.0
+        self._early_latched = np.zeros(NUM_LEGS, dtype=bool)
+        self.reset()
+
+    def reset(self) -> None:
+        """All legs in stance at time 0 (the schedule of every standard gait starts in stance)."""
+        self.time_s = 0.0
+        self.leg_states[:] = LegState.STANCE
+        self.desired_leg_states[:] = LegState.STANCE
+        self.lifted_off[:] = False
+        self._early_latched[:] = False
+        self._schedule_at(0.0, self.desired_leg_states, self.normalized_phase)
+        self.desired_leg_states[:] = LegState.STANCE
+
+    def _schedule_at(self, time_s: float, states_out: np.ndarray, phase_out: np.ndarray) -> None:
+        in_cycle_s = np.mod(time_s + _TIME_EPS_S + self._offsets_s, self._cycle_s)
+        stance = in_cycle_s < self.stance_duration_s
+        states_out[:] = np.where(stance, LegState.STANCE, LegState.SWING)
+        phase_out[:] = np.where(
+            stance,
+            in_cycle_s / self.stance_duration_s,
+            (in_cycle_s - self.stance_duration_s) / self.swing_duration_s,
+        )
+        np.clip(phase_out, 0.0, np.nextafter(1.0, 0.0), out=phase_out)
+
+    def update(self, time_s: float, foot_contacts: np.ndarray) -> None:
+        """Advance to `time_s` (seconds since reset) with the measured contacts (bool (4,))."""
+        contacts = np.asarray(foot_contacts, dtype=bool).reshape(NUM_LEGS)
+        previous_desired = self.desired_leg_states.copy()
+        self.time_s = float(time_s)
+        self._schedule_at(self.time_s, self.desired_leg_states, self.normalized_phase)
+        swing = self.desired_leg_states == LegState.SWING
+        self.lifted_off[:] = swing & (previous_desired != LegState.SWING)
+        # A new swing (or any stance) clears the early-contact latch.
+        self._early_latched &= swing & ~self.lifted_off
+
+        checking = self.normalized_phase >= self.contact_check_phase
+        self._early_latched |= swing & checking & contacts
+        lost = ~swing & checking & ~contacts
+        self.leg_states[:] = self.desired_leg_states
+        self.leg_states[self._early_latched] = LegState.EARLY_CONTACT
+        self.leg_states[lost] = LegState.LOST_CONTACT
+
+    def contact_schedule(self, horizon_steps: int, dt_s: float) -> np.ndarray:
+        """Planned stance, bool (horizon_steps, 4); step k covers [t + k dt, t + (k+1) dt).
+
+        Step 0 is the contact-aware state now (EARLY_CONTACT counts as stance, LOST_CONTACT does
+        not). Later steps follow the schedule, except that a leg latched in early contact stays
+        in stance for the rest of its current swing, as the controller will treat it.
+        """
+        steps = np.arange(horizon_steps, dtype=np.float64)[:, None]
+        times = self.time_s + _TIME_EPS_S + steps * dt_s + self._offsets_s[None, :]
+        in_cycle_s = np.mod(times, self._cycle_s)
+        plan = in_cycle_s < self.stance_duration_s
+        if np.any(self._early_latched):
+            # Remaining time of the current swing, measured from now.
+            swing_left_s = (1.0 - self.normalized_phase) * self.swing_duration_s
+            within = steps * dt_s < swing_left_s[None, :] - _TIME_EPS_S
+            plan |= within & self._early_latched[None, :]
+        plan[0] = (self.leg_states == LegState.STANCE) | (self.leg_states == LegState.EARLY_CONTACT)
+        return plan
+
+    def phase_observation(self) -> np.ndarray:
+        """(4,) in [-1, 1): the stance phase, or the swing phase minus 1 (scheduled state)."""
+        return np.where(
+            self.desired_leg_states == LegState.SWING,
+            self.normalized_phase - 1.0,
+            self.normalized_phase,
+        )

@@ -1,0 +1,575 @@
+"""Condensed convex MPC for the stance-leg ground reaction forces (single rigid body model).
+
+State (13): roll, pitch, yaw, px, py, pz, wx, wy, wz, vx, vy, vz and a constant state holding
+-g, all in the yaw-aligned frame (yaw = 0 now). Inputs: the force of the ground on each foot.
+The continuous model is linearised at the current roll and pitch and held over the horizon; it
+is discretised by an exact zero-order hold (the model's A is nilpotent, A^3 = 0, so the matrix
+exponential and its integral are finite sums). The QP is condensed onto the forces of the legs
+that the contact schedule puts in stance at each horizon step; swing-leg forces are not
+variables at all, so they are exactly zero. See docs/CONTROLLER_MATH.md for the derivation.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from piars.errors import ConfigError
+
+NUM_LEGS = 4
+STATE_DIM = 13
+_ROWS_PER_FORCE = 5  # fz bounds, then the four faces of the friction pyramid
+_OSQP_INF = 1e30
+# Whole-body inertia about the whole-body CoM of laikago_toes_zup.urdf in the standing pose
+# (abduction 0, hip 0.67, knee -1.25), diagonal part, computed from the URDF link inertias with
+# the parallel-axis theorem (docs/CONTROLLER_MATH.md). The off-diagonal Ixz is -0.069.
+LAIKAGO_COMPOSITE_INERTIA_KGM2 = (0.512, 1.226, 1.385)
+_MAX_PATTERNS = 4096  # distinct contact schedules kept with their index maps
+
+
+@dataclass(frozen=True)
+class MPCParams:
+    # URDF total: our model matches the simulator (the reference used 23.98).
+    mass_kg: float = 25.567
+    # The reference's Laikago body inertia (2.5 x the motion_imitation value), kept as the
+    # default because the reference's gains were tuned with it. The URDF whole-body value is
+    # LAIKAGO_COMPOSITE_INERTIA_KGM2, about 2.2-2.8 x larger.
+    inertia_body_kgm2: tuple[float, float, float] = (0.183375, 0.6267, 0.636175)
+    horizon_steps: int = 10
+    dt_s: float = 0.025
+    weights: tuple[float, ...] = (5, 5, 0.2, 0, 0, 10, 0.5, 0.5, 0.2, 0.2, 0.2, 0.1, 0)
+    force_regularization: float = 1e-6
+    friction_coeff: float = 0.45
+    fz_min_factor: float = 0.1  # times m*g, per stance leg
+    fz_max_factor: float = 10.0
+    gravity_mps2: float = 9.81  # must match the simulator's gravity
+    # OSQP tolerances, on forces in units of m*g. The relative one matters when the state
+    # error is large (docs/benchmarks-mpc.md: 1e-4 left up to 19 N of step-0 net force error
+    # on poorly warm-started states, 1e-5 under 3 N).
+    eps_abs: float = 1e-4
+    eps_rel: float = 1e-5
+    max_iter: int = 4000
+    polishing: bool = False
+    osqp_scaling: int = 1  # Ruiz iterations; the variables are already normalised (m*g units)
+    # "stance": only the forces of legs in stance at each step are variables (preferred).
+    # "all": all 4 x 3 x horizon forces are variables, swing ones fixed to 0 by their bounds,
+    # so the sparsity pattern never changes (kept for the speed comparison, see the docs).
+    qp_variables: str = "stance"
+    # OSQP problems kept, one per number of stance leg-steps; 1 means a fresh setup whenever
+    # that number changes.
+    max_qp_instances: int = 8
+
+    def __post_init__(self) -> None:
+        positive = {
+            "mass_kg": self.mass_kg,
+            "dt_s": self.dt_s,
+            "friction_coeff": self.friction_coeff,
+            "fz_max_factor": self.fz_max_factor,
+            "gravity_mps2": self.gravity_mps2,
+            "eps_abs": self.eps_abs,
+        }
+        for name, value in positive.items():
+            if not (np.isfinite(value) and value > 0.0):
+                raise ConfigError(f"MPCParams.{name} must be a positive number, got {value!r}")
+        if len(self.inertia_body_kgm2) != 3 or not all(
+            np.isfinite(v) and v > 0.0 for v in self.inertia_body_kgm2
+        ):
+            raise ConfigError(
+                f"MPCParams.inertia_body_kgm2 must be 3 positive numbers, "
+                f"got {self.inertia_body_kgm2!r}"
+            )
+        if not (isinstance(self.horizon_steps, int) and self.horizon_steps >= 1):
+            raise ConfigError(
+                f"MPCParams.horizon_steps must be an integer >= 1, got {self.horizon_steps!r}"
+            )
+        if len(self.weights) != STATE_DIM or not all(
+            np.isfinite(w) and w >= 0.0 for w in self.weights
+        ):
+            raise ConfigError(
+                f"MPCParams.weights must be 13 non-negative numbers, got {self.weights!r}"
+            )
+        if not (np.isfinite(self.force_regularization) and self.force_regularization > 0.0):
+            raise ConfigError(
+                "MPCParams.force_regularization must be a positive number, "
+                f"got {self.force_regularization!r}"
+            )
+        if not (0.0 <= self.fz_min_factor < self.fz_max_factor):
+            raise ConfigError(
+                "MPCParams.fz_min_factor must lie in [0, fz_max_factor), "
+                f"got {self.fz_min_factor!r}"
+            )
+        if not (np.isfinite(self.eps_rel) and self.eps_rel >= 0.0):
+            raise ConfigError(f"MPCParams.eps_rel must be >= 0, got {self.eps_rel!r}")
+        if self.qp_variables not in ("stance", "all"):
+            raise ConfigError(
+                f"MPCParams.qp_variables must be 'stance' or 'all', got {self.qp_variables!r}"
+            )
+        if not (isinstance(self.max_qp_instances, int) and self.max_qp_instances >= 1):
+            raise ConfigError(
+                f"MPCParams.max_qp_instances must be an integer >= 1, got {self.max_qp_instances!r}"
+            )
+        if not (isinstance(self.osqp_scaling, int) and self.osqp_scaling >= 0):
+            raise ConfigError(
+                f"MPCParams.osqp_scaling must be an integer >= 0, got {self.osqp_scaling!r}"
+            )
+        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
+            raise ConfigError(f"MPCParams.max_iter must be an integer >= 1, got {self.max_iter!r}")
+
+
+@dataclass
+class MPCState:
+    """Current state, all in the yaw-aligned frame (yaw = 0 there)."""
+
+    roll_rad: float
+    pitch_rad: float
+    com_height_m: float
+    com_velocity_yaw: np.ndarray  # (3,) m/s
+    angular_velocity_yaw: np.ndarray  # (3,) rad/s, world angular velocity in the yaw frame
+
+
+@dataclass
+class MPCDesired:
+    com_height_m: float
+    com_velocity_yaw: np.ndarray  # (2,) vx, vy
+    roll_rad: float
+    pitch_rad: float
+    yaw_rate_radps: float
+
+
+@dataclass
+class MPCSolution:
+    forces_yaw: np.ndarray  # (4, 3) force of the ground on each foot, yaw frame; 0 for swing legs
+    ok: bool
+    status: str
+    build_time_s: float
+    solve_time_s: float
+    # Planned forces over the whole horizon (horizon, 4, 3), zeros where a leg is not in stance.
+    plan_forces_yaw: np.ndarray = field(default_factory=lambda: np.zeros((0, NUM_LEGS, 3)))
+    iterations: int = 0
+
+
+def rotation_roll_pitch(roll_rad: float, pitch_rad: float) -> np.ndarray:
+    """R = Ry(pitch) Rx(roll): the yaw frame from the base frame (Rz Ry Rx with yaw = 0)."""
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    cp, sp_ = math.cos(pitch_rad), math.sin(pitch_rad)
+    return np.array(
+        [
+            [cp, sp_ * sr, sp_ * cr],
+            [0.0, cr, -sr],
+            [-sp_, cp * sr, cp * cr],
+        ]
+    )
+
+
+class _QPInstance:
+    """One OSQP problem for a fixed number of stance leg-steps (fixed sparsity pattern)."""
+
+    def __init__(self, num_forces: int, params: MPCParams) -> None:
+        n = 3 * num_forces
+        self.num_forces = num_forces
+        self.n = n
+        # Column-major upper triangle of a dense symmetric P equals the row-major lower one.
+        _, tril_j = np.tril_indices(n)
+        self.p_indices = tril_j.astype(np.int64)
+        self.p_indptr = np.concatenate(([0], np.cumsum(np.arange(1, n + 1)))).astype(np.int64)
+
+        mu = params.friction_coeff
+        block = np.array(
+            [
+                [0.0, 0.0, 1.0],
+                [-1.0, 0.0, mu],
+                [1.0, 0.0, mu],
+                [0.0, -1.0, mu],
+                [0.0, 1.0, mu],
+            ]
+        )
+        a_mat = sp.kron(sp.identity(num_forces, format="csc"), sp.csc_matrix(block), format="csc")
+        a_mat.sort_indices()
+        block_l = np.array([params.fz_min_factor, 0.0, 0.0, 0.0, 0.0])
+        block_u = np.array([params.fz_max_factor, _OSQP_INF, _OSQP_INF, _OSQP_INF, _OSQP_INF])
+        self.l = np.tile(block_l, num_forces)
+        self.u = np.tile(block_u, num_forces)
+        self.a_mat = a_mat
+        self.solver: osqp.OSQP | None = None
+
+    def setup(self, px: np.ndarray, q: np.ndarray, settings: dict) -> None:
+        """First problem of this size: OSQP's scaling is computed from real data."""
+        p_mat = sp.csc_matrix((px, self.p_indices, self.p_indptr), shape=(self.n, self.n))
+        solver = osqp.OSQP()
+        solver.setup(p_mat, q, self.a_mat, self.l, self.u, **settings)
+        self.solver = solver
+
+
+class _Pattern:
+    """Index maps for one contact schedule: which (step, leg) forces are variables, and where
+    each entry of the upper triangle of their P comes from."""
+
+    def __init__(self, schedule: np.ndarray) -> None:
+        h = schedule.shape[0]
+        width = 3 * NUM_LEGS
+        self.stance = schedule
+        stance_idx = np.flatnonzero(schedule.reshape(-1))
+        self.num_forces = len(stance_idx)
+        self.steps_idx, self.legs_idx = np.divmod(stance_idx, NUM_LEGS)
+        var_step = np.repeat(self.steps_idx, 3)
+        var_col = (3 * self.legs_idx[:, None] + np.arange(3)[None, :]).reshape(-1)
+        # Variable a is column var_col[a] of horizon step var_step[a] in (step, 12) layouts.
+        self.q_take = var_step * width + var_col
+        # Upper triangle of P in OSQP's CSC order (= row-major lower triangle, P symmetric).
+        a, b = np.tril_indices(3 * self.num_forces)
+        self.step_pair = (var_step[a] * h + var_step[b]).astype(np.int16)
+        self.col_pair = (var_col[a] * width + var_col[b]).astype(np.int16)
+        self.diag_pos = np.flatnonzero(a == b)
+        per_step = np.maximum(schedule.sum(axis=1), 1)[self.steps_idx]
+        self.cold_z = np.zeros((self.num_forces, 3))
+        self.cold_z[:, 2] = 1.0 / per_step  # weight shared evenly, in units of m*g
+
+
+class ConvexMPC:
+    """Stance-force MPC. One instance per robot; keeps its OSQP problems and warm start."""
+
+    def __init__(self, params: MPCParams | None = None) -> None:
+        self.params = params if params is not None else MPCParams()
+        p = self.params
+        self.horizon_steps = p.horizon_steps
+        self.dt_s = p.dt_s
+        self._mg = p.mass_kg * p.gravity_mps2
+        weights = np.asarray(p.weights, dtype=np.float64)
+        self._inv_inertia_body = 1.0 / np.asarray(p.inertia_body_kgm2, dtype=np.float64)
+
+        h = self.horizon_steps
+        dt = p.dt_s
+        # Condensing in closed form (docs/CONTROLLER_MATH.md): the effect of the force applied
+        # during step j on the state at the end of step i >= j is A_d^(i-j) B_d, whose angle and
+        # position rows are dt^2 (i - j + 1/2) times the accelerations they cause and whose
+        # rate and velocity rows are dt times them.
+        lag = np.arange(h)[None, :] - np.arange(h)[:, None]  # [j, i] = i - j
+        self._t_pos = np.where(lag >= 0, dt**2 * (lag + 0.5), 0.0)  # (j, i)
+        self._t_vel = np.where(lag >= 0, dt, 0.0)
+        self._s_pos = (self._t_pos @ self._t_pos.T).ravel()  # sum over i of the products
+        self._s_vel = (self._t_vel @ self._t_vel.T).ravel()
+        self._k_dt = np.arange(1, h + 1) * dt  # end times of the horizon steps
+        self._w_pos = weights[0:6].copy()
+        self._w_vel = weights[6:12].copy()
+        self._reg = p.force_regularization * self._mg**2
+        # Accelerations per unit force: rows (angle rates' derivative | linear), in m*g units.
+        self._acc = np.zeros((6, 3 * NUM_LEGS))
+        for leg in range(NUM_LEGS):
+            self._acc[3:6, 3 * leg : 3 * leg + 3] = np.eye(3) * (self._mg / p.mass_kg)
+        self._pos_rows = np.zeros((6, 3 * NUM_LEGS))
+        self._pos_rows[3:6] = self._acc[3:6]
+        self._err_pos = np.zeros((h, 6))
+        self._err_vel = np.zeros((h, 6))
+        self._patterns: dict[bytes, _Pattern] = {}
+        self._a_cont = np.zeros((STATE_DIM, STATE_DIM))
+        self._a_cont[3:6, 9:12] = np.eye(3)
+        self._a_cont[11, 12] = 1.0
+        self._b_cont = np.zeros((STATE_DIM, 3 * NUM_LEGS))
+        for leg in range(NUM_LEGS):
+            self._b_cont[9:12, 3 * leg : 3 * leg + 3] = np.eye(3) / p.mass_kg
+
+        self._settings = {
+            "verbose": False,
+            "warm_starting": True,
+            "polishing": p.polishing,
+            "eps_abs": p.eps_abs,
+            "eps_rel": p.eps_rel,
+            "max_iter": p.max_iter,
+            "adaptive_rho_interval": 25,
+            "check_termination": 5,
+            "scaling": p.osqp_scaling,
+        }
+        self._all_vars = p.qp_variables == "all"
+        self._full_pattern = _Pattern(np.ones((h, NUM_LEGS), dtype=bool))
+        self._instances: dict[int, _QPInstance] = {}
+        # Previous solution, per (step, leg): forces in units of m*g, and the 5 duals.
+        self._prev_z = np.zeros((h, NUM_LEGS, 3))
+        self._prev_y = np.zeros((h, NUM_LEGS, _ROWS_PER_FORCE))
+        self._prev_on = np.zeros((h, NUM_LEGS), dtype=bool)
+        self._have_prev = False
+        self.reset()
+
+    def _pattern(self, schedule: np.ndarray) -> _Pattern | None:
+        key = schedule.tobytes()
+        pattern = self._patterns.get(key)
+        if pattern is None:
+            if not schedule.any():
+                return None
+            if len(self._patterns) >= _MAX_PATTERNS:
+                self._patterns.clear()
+            pattern = _Pattern(schedule.copy())
+            self._patterns[key] = pattern
+        return pattern
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self._prev_z[:] = 0.0
+        self._prev_y[:] = 0.0
+        self._prev_on[:] = False
+        self._have_prev = False
+
+    # -- model -----------------------------------------------------------------------------
+
+    def discrete_model(
+        self, roll_rad: float, pitch_rad: float, foot_positions_yaw: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Exact zero-order-hold (A_d, B_d) of the model linearised at the given attitude."""
+        a_c, b_c = self._continuous_model(roll_rad, pitch_rad, foot_positions_yaw)
+        a_d, gamma = self._zoh(a_c, self.dt_s)
+        return a_d, gamma @ b_c
+
+    def _continuous_model(
+        self, roll_rad: float, pitch_rad: float, foot_positions_yaw: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        a_c = self._a_cont
+        cp = math.cos(pitch_rad)
+        # Euler-angle rates from the world angular velocity for R = Rz Ry Rx at yaw = 0.
+        a_c[0:3, 6:9] = [[1.0 / cp, 0.0, 0.0], [0.0, 1.0, 0.0], [math.tan(pitch_rad), 0.0, 1.0]]
+        rot = rotation_roll_pitch(roll_rad, pitch_rad)
+        inv_inertia_yaw = (rot * self._inv_inertia_body) @ rot.T
+        r = foot_positions_yaw
+        # Cross-product matrices [r]x (r x f = [r]x f) of all four lever arms at once.
+        skew = np.zeros((NUM_LEGS, 3, 3))
+        skew[:, 0, 1] = -r[:, 2]
+        skew[:, 0, 2] = r[:, 1]
+        skew[:, 1, 0] = r[:, 2]
+        skew[:, 1, 2] = -r[:, 0]
+        skew[:, 2, 0] = -r[:, 1]
+        skew[:, 2, 1] = r[:, 0]
+        b_c = self._b_cont
+        b_c[6:9, :] = np.matmul(inv_inertia_yaw, skew).transpose(1, 0, 2).reshape(3, 12)
+        return a_c, b_c
+
+    @staticmethod
+    def _zoh(a_c: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        # A^3 = 0 for this model, so expm(A dt) and its integral have three terms.
+        a2 = a_c @ a_c
+        eye = np.eye(a_c.shape[0])
+        a_d = eye + a_c * dt_s + a2 * (dt_s**2 / 2.0)
+        gamma = eye * dt_s + a_c * (dt_s**2 / 2.0) + a2 * (dt_s**3 / 6.0)
+        return a_d, gamma
+
+    # -- solve -----------------------------------------------------------------------------
+
+    def _failure(self, status: str, t0: float, build_s: float = 0.0) -> MPCSolution:
+        total = time.perf_counter() - t0
+        return MPCSolution(
+            forces_yaw=np.zeros((NUM_LEGS, 3)),
+            ok=False,
+            status=status,
+            build_time_s=build_s if build_s else total,
+            solve_time_s=total - build_s if build_s else 0.0,
+        )
+
+    def solve(
+        self,
+        state: MPCState,
+        desired: MPCDesired,
+        foot_positions_yaw: np.ndarray,
+        contact_schedule: np.ndarray,
+    ) -> MPCSolution:
+        """Ground reaction forces for the current step; ok=False (never an exception) on a
+        non-finite input or a failed solve."""
+        t0 = time.perf_counter()
+        p = self.params
+        h = self.horizon_steps
+        feet = np.asarray(foot_positions_yaw, dtype=np.float64)
+        schedule = np.asarray(contact_schedule, dtype=bool)
+        if feet.shape != (NUM_LEGS, 3):
+            raise ConfigError(f"foot_positions_yaw must have shape (4, 3), got {feet.shape}")
+        if schedule.shape != (h, NUM_LEGS):
+            raise ConfigError(f"contact_schedule must have shape ({h}, 4), got {schedule.shape}")
+        x0 = np.empty(STATE_DIM)
+        try:
+            x0[0] = state.roll_rad
+            x0[1] = state.pitch_rad
+            x0[2] = 0.0
+            x0[3:5] = 0.0
+            x0[5] = state.com_height_m
+            x0[6:9] = state.angular_velocity_yaw
+            x0[9:12] = state.com_velocity_yaw
+            x0[12] = -p.gravity_mps2
+            des_v = np.asarray(desired.com_velocity_yaw, dtype=np.float64).reshape(2)
+            des = np.array(
+                [desired.com_height_m, desired.roll_rad, desired.pitch_rad, desired.yaw_rate_radps],
+                dtype=np.float64,
+            )
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"MPC state or desired has a wrong shape or type: {exc}") from exc
+        if not (
+            np.isfinite(x0).all()
+            and np.isfinite(des_v).all()
+            and np.isfinite(des).all()
+            and np.isfinite(feet).all()
+        ):
+            return self._failure("non-finite input", t0)
+        if abs(state.pitch_rad) > 1.4:
+            return self._failure("pitch out of the model's range", t0)
+
+        pattern = self._pattern(schedule)
+        if pattern is None:
+            # Nothing on the ground over the whole horizon: no force to plan, not a failure.
+            build_s = time.perf_counter() - t0
+            return MPCSolution(
+                forces_yaw=np.zeros((NUM_LEGS, 3)),
+                ok=True,
+                status="no stance legs",
+                build_time_s=build_s,
+                solve_time_s=0.0,
+                plan_forces_yaw=np.zeros((h, NUM_LEGS, 3)),
+            )
+        qp_pattern = self._full_pattern if self._all_vars else pattern
+        inst = self._instances.get(qp_pattern.num_forces)
+        if inst is None:
+            if len(self._instances) >= p.max_qp_instances:
+                del self._instances[next(iter(self._instances))]
+            inst = _QPInstance(qp_pattern.num_forces, p)
+            self._instances[qp_pattern.num_forces] = inst
+
+        # --- condensed QP in closed form ---
+        roll, pitch = state.roll_rad, state.pitch_rad
+        cp = math.cos(pitch)
+        tp = math.tan(pitch)
+        rot = rotation_roll_pitch(roll, pitch)
+        inv_inertia_yaw = (rot * self._inv_inertia_body) @ rot.T
+        # Angular acceleration per unit force (m*g units): I_w^-1 [r_i]x for each leg.
+        r = feet
+        skew = np.zeros((NUM_LEGS, 3, 3))
+        skew[:, 0, 1] = -r[:, 2]
+        skew[:, 0, 2] = r[:, 1]
+        skew[:, 1, 0] = r[:, 2]
+        skew[:, 1, 2] = -r[:, 0]
+        skew[:, 2, 0] = -r[:, 1]
+        skew[:, 2, 1] = r[:, 0]
+        acc = self._acc
+        acc[0:3] = np.matmul(inv_inertia_yaw, skew).transpose(1, 0, 2).reshape(3, 12)
+        acc[0:3] *= self._mg
+        # Angle rows see the Euler-rate map E of the angular acceleration.
+        pos_rows = self._pos_rows
+        pos_rows[0] = acc[0] / cp
+        pos_rows[1] = acc[1]
+        pos_rows[2] = tp * acc[0] + acc[2]
+        g_pos = (pos_rows.T * self._w_pos) @ pos_rows  # (12, 12)
+        g_vel = (acc.T * self._w_vel) @ acc
+
+        # Free response (zero forces) minus the desired trajectory at the end of each step.
+        k_dt = self._k_dt
+        w0 = np.asarray(state.angular_velocity_yaw, dtype=np.float64)
+        v0 = np.asarray(state.com_velocity_yaw, dtype=np.float64)
+        g = p.gravity_mps2
+        e_pos = self._err_pos
+        e_vel = self._err_vel
+        e_pos[:, 0] = roll + k_dt * (w0[0] / cp) - desired.roll_rad
+        e_pos[:, 1] = pitch + k_dt * w0[1] - desired.pitch_rad
+        e_pos[:, 2] = k_dt * (tp * w0[0] + w0[2] - desired.yaw_rate_radps)
+        e_pos[:, 3] = k_dt * (v0[0] - des_v[0])
+        e_pos[:, 4] = k_dt * (v0[1] - des_v[1])
+        e_pos[:, 5] = state.com_height_m + k_dt * v0[2] - 0.5 * g * k_dt**2
+        e_pos[:, 5] -= desired.com_height_m
+        e_vel[:, 0] = w0[0]
+        e_vel[:, 1] = w0[1]
+        e_vel[:, 2] = w0[2] - desired.yaw_rate_radps
+        e_vel[:, 3] = v0[0] - des_v[0]
+        e_vel[:, 4] = v0[1] - des_v[1]
+        e_vel[:, 5] = v0[2] - g * k_dt
+        q_full = self._t_pos @ ((e_pos * self._w_pos) @ pos_rows)
+        q_full += self._t_vel @ ((e_vel * self._w_vel) @ acc)
+        qvec = q_full.ravel().take(qp_pattern.q_take)
+        qvec *= 2.0
+        # P = 2 (S_pos (x) G_pos + S_vel (x) G_vel) + alpha I, only the variables' entries.
+        pat = qp_pattern
+        px = self._s_pos.take(pat.step_pair) * g_pos.ravel().take(pat.col_pair)
+        px += self._s_vel.take(pat.step_pair) * g_vel.ravel().take(pat.col_pair)
+        px *= 2.0
+        px[pat.diag_pos] += self._reg
+
+        steps_idx, legs_idx = qp_pattern.steps_idx, qp_pattern.legs_idx
+        if self._have_prev:
+            z_ws = self._prev_z[steps_idx, legs_idx]
+            # Leg-steps that were not in stance last time start from the even split.
+            new = ~self._prev_on[steps_idx, legs_idx]
+            if new.any():
+                z_ws[new] = qp_pattern.cold_z[new]
+            z_ws = z_ws.ravel()
+            y_ws = self._prev_y[steps_idx, legs_idx].ravel()
+        else:
+            z_ws = qp_pattern.cold_z.ravel()
+            y_ws = np.zeros(qp_pattern.num_forces * _ROWS_PER_FORCE)
+        bounds = None
+        if self._all_vars:
+            # Swing forces fixed to zero through fz in [0, 0] (the pyramid then pins fx, fy).
+            swing_rows = _ROWS_PER_FORCE * np.flatnonzero(~schedule.reshape(-1))
+            lower, upper = inst.l.copy(), inst.u.copy()
+            lower[swing_rows] = 0.0
+            upper[swing_rows] = 0.0
+            bounds = (lower, upper)
+        t_build = time.perf_counter()
+
+        try:
+            if inst.solver is None:
+                inst.setup(px, qvec, self._settings)
+            else:
+                inst.solver.update(Px=px, q=qvec)
+            if bounds is not None:
+                inst.solver.update(l=bounds[0], u=bounds[1])
+            inst.solver.warm_start(x=z_ws, y=y_ws)
+            result = inst.solver.solve(raise_error=False)
+        except Exception as exc:  # never raise on a numerical failure
+            self._have_prev = False
+            return self._failure(f"osqp error: {exc}", t0, t_build - t0)
+        t_end = time.perf_counter()
+        info = result.info
+        status = str(info.status)
+        z = result.x
+        ok = info.status_val == osqp.SolverStatus.OSQP_SOLVED or (
+            info.status_val == osqp.SolverStatus.OSQP_SOLVED_INACCURATE
+            and np.isfinite(info.prim_res)
+            and info.prim_res < 100.0 * p.eps_abs
+        )
+        if ok and not np.isfinite(z).all():
+            ok = False
+            status = "non-finite solution"
+        if not ok:
+            self._have_prev = False
+            return MPCSolution(
+                forces_yaw=np.zeros((NUM_LEGS, 3)),
+                ok=False,
+                status=status,
+                build_time_s=t_build - t0,
+                solve_time_s=t_end - t_build,
+                iterations=int(info.iter),
+            )
+
+        num_forces = qp_pattern.num_forces
+        z3 = z.reshape(num_forces, 3)
+        self._prev_y[:] = 0.0
+        self._prev_y[steps_idx, legs_idx] = result.y.reshape(num_forces, _ROWS_PER_FORCE)
+        self._prev_on[:] = pattern.stance
+        # The warm start keeps OSQP's iterate; the output is projected onto the bounds and the
+        # friction pyramid, which removes the solver's small (< 1e-3 m*g) violations.
+        self._prev_z[:] = 0.0
+        self._prev_z[steps_idx, legs_idx] = z3
+        self._have_prev = True
+        z3 = z3.copy()
+        fz = np.minimum(np.maximum(z3[:, 2], p.fz_min_factor), p.fz_max_factor)
+        z3[:, 2] = fz
+        limit = p.friction_coeff * fz[:, None]
+        z3[:, :2] = np.minimum(np.maximum(z3[:, :2], -limit), limit)
+        plan = np.zeros((h, NUM_LEGS, 3))
+        plan[steps_idx, legs_idx] = z3 * self._mg
+        if self._all_vars:
+            plan[~schedule] = 0.0
+        return MPCSolution(
+            forces_yaw=plan[0].copy(),
+            ok=True,
+            status=status,
+            build_time_s=t_build - t0,
+            solve_time_s=t_end - t_build,
+            plan_forces_yaw=plan,
+            iterations=int(info.iter),
+        )

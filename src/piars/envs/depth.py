@@ -1,0 +1,136 @@
+"""The depth pipeline shared by the simulator and the real robot (SPEC 3).
+
+One function, :func:`process_depth`, turns any raw depth frame in metres (a simulated render at
+64x48 or a real 640x480 RealSense frame; 0 or NaN marks a missing pixel) into the policy's 24x32
+image: clip to the camera range, fill missing pixels with Navier-Stokes in-painting of radius 1
+(``cv2.INPAINT_NS``), then down-sample to 32x24 with ``cv2.INTER_AREA``.
+
+The simulator adds sensor noise first with :func:`add_sensor_noise` (missing pixels and a
+depth-dependent error), so that the in-painting sees the kind of holes a real sensor makes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from piars.errors import ConfigError
+
+OUTPUT_HEIGHT_PX = 24
+OUTPUT_WIDTH_PX = 32
+INPAINT_RADIUS_PX = 1
+
+
+@dataclass(frozen=True)
+class DepthRange:
+    """The valid range of a camera; readings outside it are clipped (far) or missing (near)."""
+
+    near_m: float
+    far_m: float
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.near_m < self.far_m) or not np.isfinite(self.far_m):
+            raise ConfigError(
+                f"DepthRange: need 0 < near_m < far_m < inf, got near_m={self.near_m}, "
+                f"far_m={self.far_m}")
+
+
+@dataclass(frozen=True)
+class DepthNoiseParams:
+    """Sensor-noise model for simulated depth.
+
+    The error of a stereo camera grows with the square of the depth (the disparity error is
+    roughly constant), so the standard deviation is ``std_base_m + std_quadratic_per_m *
+    depth**2``. Missing pixels come from three sources: random dropout, dropout on depth edges
+    (stereo matching fails on occlusion boundaries), and returns beyond the far range.
+    """
+
+    std_base_m: float = 0.002
+    std_quadratic_per_m: float = 0.005
+    dropout_probability: float = 0.01
+    edge_threshold_m: float = 0.05
+    edge_dropout_probability: float = 0.3
+    far_dropout: bool = True
+    enabled: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("std_base_m", "std_quadratic_per_m", "edge_threshold_m"):
+            if not getattr(self, name) >= 0.0:
+                raise ConfigError(
+                    f"DepthNoiseParams.{name}: must be >= 0, got {getattr(self, name)}")
+        for name in ("dropout_probability", "edge_dropout_probability"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(
+                    f"DepthNoiseParams.{name}: must be in [0, 1], got {getattr(self, name)}")
+
+
+NO_NOISE = DepthNoiseParams(enabled=False)
+
+
+def add_sensor_noise(depth_m: np.ndarray, rng: np.random.Generator,
+                     params: DepthNoiseParams, depth_range: DepthRange | None = None
+                     ) -> np.ndarray:
+    """Returns a noisy float32 copy of a clean depth frame; missing pixels are set to 0.
+
+    ``depth_range`` (optional) enables the far dropout: returns beyond ``far_m`` go missing, as on
+    a RealSense, which reports 0 where it has no valid match.
+    """
+    depth = np.array(depth_m, dtype=np.float32, copy=True)
+    if depth.ndim != 2:
+        raise ConfigError(f"add_sensor_noise: depth_m must be 2-d (H, W), got shape {depth.shape}")
+    if not params.enabled:
+        return depth
+    height, width = depth.shape
+    std_m = (params.std_base_m + params.std_quadratic_per_m * depth * depth).astype(np.float32)
+    depth += std_m * rng.standard_normal((height, width), dtype=np.float32)
+    missing = rng.random((height, width), dtype=np.float32) < params.dropout_probability
+    if params.edge_dropout_probability > 0.0:
+        # A pixel is on an edge when a 4-neighbour differs by more than the threshold.
+        edge = np.zeros((height, width), dtype=bool)
+        jump_x = np.abs(np.diff(depth_m, axis=1)) > params.edge_threshold_m
+        jump_y = np.abs(np.diff(depth_m, axis=0)) > params.edge_threshold_m
+        edge[:, 1:] |= jump_x
+        edge[:, :-1] |= jump_x
+        edge[1:, :] |= jump_y
+        edge[:-1, :] |= jump_y
+        edge &= rng.random((height, width), dtype=np.float32) < params.edge_dropout_probability
+        missing |= edge
+    if params.far_dropout and depth_range is not None:
+        missing |= depth > depth_range.far_m
+    depth[missing] = 0.0
+    return depth
+
+
+def process_depth(raw_depth_m: np.ndarray, depth_range: DepthRange,
+                  output_shape: tuple[int, int] = (OUTPUT_HEIGHT_PX, OUTPUT_WIDTH_PX)
+                  ) -> np.ndarray:
+    """The one pipeline for simulated and real depth: (H, W) metres -> (24, 32) float32 metres.
+
+    Missing pixels (0, negative, NaN or inf) and pixels nearer than ``near_m`` (a RealSense cannot
+    measure them) are in-painted; readings beyond ``far_m`` are clipped to it. A frame with no
+    valid pixel at all (for example the sky) becomes ``far_m`` everywhere.
+    """
+    depth = np.asarray(raw_depth_m)
+    if depth.ndim != 2 or depth.shape[0] < output_shape[0] or depth.shape[1] < output_shape[1]:
+        raise ConfigError(
+            f"process_depth: raw_depth_m must be 2-d (H, W) with H >= {output_shape[0]} and "
+            f"W >= {output_shape[1]}, got shape {depth.shape}")
+    depth = np.array(depth, dtype=np.float32, copy=True)
+    with np.errstate(invalid="ignore"):
+        # NaN fails both comparisons; inf is no measurement either.
+        missing = ~((depth >= depth_range.near_m) & (depth < np.inf))
+    np.minimum(depth, depth_range.far_m, out=depth)
+    if missing.any():
+        if missing.all():
+            depth.fill(depth_range.far_m)
+        else:
+            depth[missing] = 0.0  # cv2.inpaint must not see NaN in the source
+            depth = cv2.inpaint(depth, missing.view(np.uint8), INPAINT_RADIUS_PX, cv2.INPAINT_NS)
+            # NS interpolates within the range of its boundary values; the clip is a guard.
+            np.clip(depth, depth_range.near_m, depth_range.far_m, out=depth)
+    if depth.shape != output_shape:
+        depth = cv2.resize(depth, (output_shape[1], output_shape[0]),
+                           interpolation=cv2.INTER_AREA)
+    return depth

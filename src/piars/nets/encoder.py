@@ -1,0 +1,315 @@
+"""The observation encoder phi of PI-ARS (paper Appendix A.1, SPEC section 2).
+
+phi maps an observation ``{"depth_front", "depth_rear", "proprio"[, "goal"]}`` to a 128-d latent
+z_t. Each depth image goes through its own small CNN (phi_v, no weight sharing between cameras);
+the two 64-d camera features are concatenated with the proprioceptive state (and the navigation
+goal, when there is one), projected linearly to 128 units and squashed with tanh.
+
+Observations are normalised by a running mean and standard deviation held as module buffers, so
+the statistics travel with ``state_dict()`` and reach rollout workers with the rest of the policy.
+Cameras are optional: with none (the flat-ground task) phi is only the projection of proprio.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from piars.errors import ConfigError
+
+PROPRIO_KEY = "proprio"
+GOAL_KEY = "goal"
+# Cameras come first in this order; any other image key follows in sorted order.
+KNOWN_CAMERA_KEYS = ("depth_front", "depth_rear")
+
+ObservationBatch = Mapping[str, "torch.Tensor | np.ndarray"]
+
+
+def _as_tensor(value: torch.Tensor | np.ndarray) -> torch.Tensor:
+    if isinstance(value, torch.Tensor):
+        return value if value.dtype == torch.float32 else value.float()
+    return torch.as_tensor(np.asarray(value), dtype=torch.float32)
+
+
+def order_camera_keys(keys: Iterable[str]) -> tuple[str, ...]:
+    """The fixed order in which camera features are concatenated."""
+    keys = list(keys)
+    known = [k for k in KNOWN_CAMERA_KEYS if k in keys]
+    others = sorted(k for k in keys if k not in KNOWN_CAMERA_KEYS)
+    return tuple(known + others)
+
+
+class _KeyStatistics(nn.Module):
+    """Running count, mean and variance of one observation key (buffers, float64)."""
+
+    def __init__(self, shape: Sequence[int]) -> None:
+        super().__init__()
+        self.register_buffer("count", torch.zeros((), dtype=torch.float64))
+        self.register_buffer("mean", torch.zeros(tuple(shape), dtype=torch.float64))
+        self.register_buffer("var", torch.ones(tuple(shape), dtype=torch.float64))
+
+
+class ObservationNormalizer(nn.Module):
+    """Per-element running mean/std normalisation of a dict of observations.
+
+    The statistics only change when ``update`` or ``set_statistics`` is called (on the learner),
+    so they are frozen while a policy rolls out. Elements whose standard deviation is below
+    ``min_std`` (constant pixels, for example) are divided by ``min_std`` rather than blown up;
+    normalised values are clipped to ``[-clip, clip]`` (no clipping when ``clip`` is None).
+    Before the first update the normaliser is the identity (mean 0, variance 1).
+    """
+
+    def __init__(
+        self,
+        shapes: Mapping[str, Sequence[int]],
+        clip: float | None = 10.0,
+        min_std: float = 1e-2,
+    ) -> None:
+        super().__init__()
+        if clip is not None and not clip > 0:
+            raise ConfigError(f"policy.clip_observations: must be > 0 or null, got {clip}")
+        if not min_std > 0:
+            raise ConfigError(f"policy.min_std: must be > 0, got {min_std}")
+        self.clip = clip
+        self.min_std = min_std
+        self.shapes = {key: tuple(int(s) for s in shape) for key, shape in shapes.items()}
+        self.stats = nn.ModuleDict({key: _KeyStatistics(s) for key, s in self.shapes.items()})
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return tuple(self.shapes)
+
+    def std(self, key: str) -> torch.Tensor:
+        return self.stats[key].var.sqrt().clamp_min(self.min_std)
+
+    def normalize(self, key: str, value: torch.Tensor) -> torch.Tensor:
+        stats = self.stats[key]
+        mean = stats.mean.to(value.dtype)
+        std = self.std(key).to(value.dtype)
+        out = (value - mean) / std
+        if self.clip is not None:
+            out = out.clamp(-self.clip, self.clip)
+        return out
+
+    @torch.no_grad()
+    def update(self, batch: ObservationBatch) -> None:
+        """Merge the statistics of a batch (leading axis = samples) into the running ones.
+
+        Uses the parallel-variance formula (Chan et al.), so merging batches in a fixed order
+        gives the same result however the samples were split.
+        """
+        for key in self.shapes:
+            if key not in batch:
+                continue
+            value = batch[key]
+            if isinstance(value, torch.Tensor):
+                x = value.detach().to(torch.float64)
+            else:
+                x = torch.as_tensor(np.asarray(value, dtype=np.float64))
+            x = x.reshape((-1, *self.shapes[key]))
+            n = x.shape[0]
+            if n == 0:
+                continue
+            mean = x.mean(dim=0)
+            m2 = ((x - mean) ** 2).sum(dim=0)
+            self.merge(key, n, mean, m2)
+
+    @torch.no_grad()
+    def merge(self, key: str, count: float, mean: torch.Tensor, m2: torch.Tensor) -> None:
+        """Merge (count, mean, sum of squared deviations) of new samples for one key."""
+        stats = self.stats[key]
+        n_a = float(stats.count)
+        n_b = float(count)
+        if n_b <= 0:
+            return
+        mean = torch.as_tensor(mean, dtype=torch.float64).reshape(self.shapes[key])
+        m2 = torch.as_tensor(m2, dtype=torch.float64).reshape(self.shapes[key])
+        n = n_a + n_b
+        if n_a == 0:
+            new_mean, new_m2 = mean, m2
+        else:
+            delta = mean - stats.mean
+            new_mean = stats.mean + delta * (n_b / n)
+            new_m2 = stats.var * n_a + m2 + delta**2 * (n_a * n_b / n)
+        stats.count.fill_(n)
+        stats.mean.copy_(new_mean)
+        # Population variance; a single sample leaves variance 1 so it does not divide by ~0.
+        stats.var.copy_(new_m2 / n if n > 1 else torch.ones_like(new_m2))
+
+    @torch.no_grad()
+    def set_statistics(
+        self,
+        key: str,
+        mean: torch.Tensor | np.ndarray,
+        std: torch.Tensor | np.ndarray,
+        count: float = 1.0,
+    ) -> None:
+        """Overwrite one key's statistics, e.g. from the ARS engine's merged normaliser."""
+        if key not in self.stats:
+            raise ConfigError(f"normalizer key: {key!r} is not one of {sorted(self.stats)}")
+        stats = self.stats[key]
+        stats.mean.copy_(torch.as_tensor(np.asarray(mean), dtype=torch.float64)
+                         .reshape(self.shapes[key]))
+        stats.var.copy_(torch.as_tensor(np.asarray(std), dtype=torch.float64)
+                        .reshape(self.shapes[key]) ** 2)
+        stats.count.fill_(float(count))
+
+
+class CameraCNN(nn.Module):
+    """conv3x3(8) ReLU -> conv3x3(8) ReLU -> flatten -> linear(64) ReLU, no padding, stride 1."""
+
+    def __init__(
+        self,
+        image_shape: Sequence[int],
+        conv_channels: int = 8,
+        features: int = 64,
+        kernel_size: int = 3,
+    ) -> None:
+        super().__init__()
+        shape = tuple(int(s) for s in image_shape)
+        if len(shape) == 2:
+            shape = (1, *shape)
+        if len(shape) != 3:
+            raise ConfigError(f"camera shape: must be (H, W) or (C, H, W), got {image_shape}")
+        channels, height, width = shape
+        out_h = height - 2 * (kernel_size - 1)
+        out_w = width - 2 * (kernel_size - 1)
+        if out_h < 1 or out_w < 1:
+            raise ConfigError(f"camera shape: image {image_shape} is too small for two "
+                              f"{kernel_size}x{kernel_size} convolutions")
+        self.image_shape = shape
+        self.conv = nn.Sequential(
+            nn.Conv2d(channels, conv_channels, kernel_size),
+            nn.ReLU(),
+            nn.Conv2d(conv_channels, conv_channels, kernel_size),
+            nn.ReLU(),
+            nn.Flatten(),
+        )
+        self.linear = nn.Linear(conv_channels * out_h * out_w, features)
+        self.features = features
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        if image.dim() == 3:  # (B, H, W): one frame, add the channel axis
+            image = image.unsqueeze(1)
+        return torch.relu(self.linear(self.conv(image)))
+
+
+class Encoder(nn.Module):
+    """phi: observation dict -> z_t (tanh, ``latent_dim`` units).
+
+    ``camera_shapes`` maps each camera key to its image shape, (H, W) or (C, H, W) with frame
+    stacking; it may be empty. ``goal_dim`` > 0 adds the ``goal`` key next to proprio.
+    """
+
+    def __init__(
+        self,
+        camera_shapes: Mapping[str, Sequence[int]],
+        proprio_dim: int,
+        goal_dim: int = 0,
+        latent_dim: int = 128,
+        conv_channels: int = 8,
+        camera_features: int = 64,
+        normalize: bool = True,
+        clip_observations: float | None = 10.0,
+        min_std: float = 1e-2,
+    ) -> None:
+        super().__init__()
+        if proprio_dim < 1:
+            raise ConfigError(f"observation.proprio: need at least 1 dimension, got {proprio_dim}")
+        if goal_dim < 0:
+            raise ConfigError(f"observation.goal: dimension must be >= 0, got {goal_dim}")
+        if latent_dim < 1:
+            raise ConfigError(f"policy.latent_dim: must be >= 1, got {latent_dim}")
+        self.camera_keys = order_camera_keys(camera_shapes)
+        self.proprio_dim = int(proprio_dim)
+        self.goal_dim = int(goal_dim)
+        self.latent_dim = int(latent_dim)
+        self.normalize = bool(normalize)
+        shapes: dict[str, tuple[int, ...]] = {
+            key: tuple(int(s) for s in camera_shapes[key]) for key in self.camera_keys
+        }
+        shapes[PROPRIO_KEY] = (self.proprio_dim,)
+        if self.goal_dim:
+            shapes[GOAL_KEY] = (self.goal_dim,)
+        self.observation_shapes = shapes
+        self.normalizer = ObservationNormalizer(shapes, clip=clip_observations, min_std=min_std)
+        self.cnns = nn.ModuleDict({
+            key: CameraCNN(shapes[key], conv_channels=conv_channels, features=camera_features)
+            for key in self.camera_keys
+        })
+        self.vision_dim = camera_features * len(self.camera_keys)
+        self.projection = nn.Linear(self.vision_dim + self.proprio_dim + self.goal_dim, latent_dim)
+
+    # -- pieces -----------------------------------------------------------------------------
+    def prepare(self, obs: ObservationBatch) -> dict[str, torch.Tensor]:
+        """Tensors (float32) of the keys phi uses, normalised when normalisation is on."""
+        out: dict[str, torch.Tensor] = {}
+        for key in self.observation_shapes:
+            if key not in obs:
+                raise ConfigError(f"observation: key {key!r} missing; expected keys "
+                                  f"{sorted(self.observation_shapes)}")
+            value = _as_tensor(obs[key])
+            out[key] = self.normalizer.normalize(key, value) if self.normalize else value
+        return out
+
+    def vision_features(self, prepared: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """phi_v: the concatenated camera features z^v_t, (B, 64 * cameras); (B, 0) if none."""
+        batch = prepared[PROPRIO_KEY].shape[0]
+        if not self.camera_keys:
+            return prepared[PROPRIO_KEY].new_zeros((batch, 0))
+        return torch.cat([self.cnns[key](prepared[key]) for key in self.camera_keys], dim=-1)
+
+    def project(self, prepared: Mapping[str, torch.Tensor], z_v: torch.Tensor) -> torch.Tensor:
+        parts = [z_v, prepared[PROPRIO_KEY]]
+        if self.goal_dim:
+            parts.append(prepared[GOAL_KEY])
+        return torch.tanh(self.projection(torch.cat(parts, dim=-1)))
+
+    def encode(self, obs: ObservationBatch) -> tuple[torch.Tensor, torch.Tensor]:
+        """(z_t, normalised proprio): the head takes both."""
+        prepared = self.prepare(obs)
+        z = self.project(prepared, self.vision_features(prepared))
+        return z, prepared[PROPRIO_KEY]
+
+    def forward(self, obs: ObservationBatch) -> torch.Tensor:
+        return self.encode(obs)[0]
+
+    @property
+    def future_dim(self) -> int:
+        return self.vision_dim if self.camera_keys else self.proprio_dim
+
+    def future_features(self, obs: ObservationBatch) -> torch.Tensor:
+        """The input of the future MLP h: phi_v(s^v_{t+k}), detached (the paper's stopgrad).
+
+        Without cameras there is no visual future, so the normalised proprio of s_{t+k} stands
+        in for it; this keeps PI usable on the flat-ground task (a documented deviation).
+        """
+        with torch.no_grad():
+            prepared = self.prepare(obs)
+            if self.camera_keys:
+                return self.vision_features(prepared).detach()
+            return prepared[PROPRIO_KEY].detach()
+
+
+def parameter_count(module: nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters())
+
+
+@torch.no_grad()
+def init_parameters(module: nn.Module, generator: torch.Generator) -> None:
+    """Re-draw every Linear/Conv2d parameter from ``generator``.
+
+    Same distribution as PyTorch's default (uniform in +-1/sqrt(fan_in) for weights and
+    biases), but seeded by the generator passed in rather than the global one.
+    """
+    for layer in module.modules():
+        if isinstance(layer, nn.Linear | nn.Conv2d):
+            fan_in = layer.weight[0].numel()
+            bound = 1.0 / math.sqrt(fan_in) if fan_in > 0 else 0.0
+            layer.weight.uniform_(-bound, bound, generator=generator)
+            if layer.bias is not None:
+                layer.bias.uniform_(-bound, bound, generator=generator)

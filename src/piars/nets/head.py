@@ -1,0 +1,52 @@
+"""The policy head theta of PI-ARS (paper Appendix A.3): the part ARS searches.
+
+concat(z_t, s^p_t) -> 64 tanh -> 32 tanh -> dim(A), then tanh-squashed to [-1, 1] and rescaled
+to the action bounds. Our environments take normalised actions, so their bounds are [-1, 1] and
+the rescale is the identity, but any per-dimension bounds work.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from piars.errors import ConfigError
+
+
+class PolicyHead(nn.Module):
+    def __init__(
+        self,
+        input_dim: int,
+        action_low: Sequence[float] | np.ndarray,
+        action_high: Sequence[float] | np.ndarray,
+        hidden: Sequence[int] = (64, 32),
+    ) -> None:
+        super().__init__()
+        low = np.asarray(action_low, dtype=np.float32).reshape(-1)
+        high = np.asarray(action_high, dtype=np.float32).reshape(-1)
+        if low.shape != high.shape or low.size == 0:
+            raise ConfigError(f"action bounds: low {low.shape} and high {high.shape} must be "
+                              "non-empty and of the same shape")
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high > low)):
+            raise ConfigError("action bounds: need finite bounds with high > low in every "
+                              "dimension")
+        if input_dim < 1 or any(int(h) < 1 for h in hidden):
+            raise ConfigError(f"policy.head_hidden: sizes must be >= 1, got {tuple(hidden)}")
+        self.input_dim = int(input_dim)
+        self.action_dim = int(low.size)
+        layers: list[nn.Module] = []
+        width = self.input_dim
+        for h in hidden:
+            layers += [nn.Linear(width, int(h)), nn.Tanh()]
+            width = int(h)
+        layers.append(nn.Linear(width, self.action_dim))
+        self.mlp = nn.Sequential(*layers)
+        self.register_buffer("action_low", torch.as_tensor(low))
+        self.register_buffer("action_high", torch.as_tensor(high))
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        squashed = torch.tanh(self.mlp(features))  # in [-1, 1]
+        return self.action_low + (squashed + 1.0) * 0.5 * (self.action_high - self.action_low)

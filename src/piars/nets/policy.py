@@ -1,0 +1,218 @@
+"""The full PI-ARS policy: encoder phi followed by the head theta, as one ``nn.Module``.
+
+The same network serves PI-ARS (ARS searches ``head.*`` only), end-to-end ARS (ARS searches
+every parameter) and the SAC actors. ``build_policy`` makes it from a small config and the
+environment's spaces; observation normalisation statistics are buffers, not parameters, so
+ARS never perturbs them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+from piars.errors import ConfigError
+from piars.nets.encoder import (
+    GOAL_KEY,
+    PROPRIO_KEY,
+    Encoder,
+    ObservationBatch,
+    init_parameters,
+    parameter_count,
+)
+from piars.nets.head import PolicyHead
+
+# Names of the parameter subsets that ARS can search.
+SEARCH_SUBSETS = ("head", "all")
+
+
+@dataclass
+class VisualPolicyConfig:
+    """Sizes of the paper's network (Appendix A); the defaults are the paper's."""
+
+    latent_dim: int = 128
+    conv_channels: int = 8
+    camera_features: int = 64
+    head_hidden: tuple[int, ...] = (64, 32)
+    normalize_observations: bool = True
+    clip_observations: float | None = 10.0
+    min_std: float = 1e-2
+
+    def validate(self) -> None:
+        for name in ("latent_dim", "conv_channels", "camera_features"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"policy.{name}: must be an integer >= 1, "
+                                  f"got {getattr(self, name)}")
+        if len(self.head_hidden) == 0 or any(int(h) < 1 for h in self.head_hidden):
+            raise ConfigError(f"policy.head_hidden: a non-empty list of sizes >= 1, "
+                              f"got {self.head_hidden}")
+
+
+class VisualPolicy(nn.Module):
+    """obs dict -> action. ``encoder`` is phi, ``head`` is theta."""
+
+    def __init__(self, encoder: Encoder, head: PolicyHead, flat_observation: bool = False) -> None:
+        super().__init__()
+        self.encoder = encoder
+        self.head = head
+        # A flat Box observation (MuJoCo) is treated as {"proprio": obs}.
+        self.flat_observation = flat_observation
+
+    def _as_dict(self, obs: ObservationBatch | torch.Tensor | np.ndarray) -> ObservationBatch:
+        if isinstance(obs, Mapping):
+            return obs
+        return {PROPRIO_KEY: obs}
+
+    def forward(self, obs: ObservationBatch | torch.Tensor | np.ndarray) -> torch.Tensor:
+        """A batch of observations (leading axis = batch) -> (B, action_dim)."""
+        z, proprio = self.encoder.encode(self._as_dict(obs))
+        return self.head(torch.cat([z, proprio], dim=-1))
+
+    @torch.inference_mode()
+    def act(self, obs: Mapping[str, np.ndarray] | np.ndarray) -> np.ndarray:
+        """One unbatched observation (numpy) -> one action (numpy float32)."""
+        obs = self._as_dict(obs)
+        batch = {key: torch.as_tensor(np.asarray(value), dtype=torch.float32).unsqueeze(0)
+                 for key, value in obs.items() if key in self.encoder.observation_shapes}
+        return self.forward(batch)[0].numpy()
+
+    @torch.no_grad()
+    def absorb_normalizer(
+        self,
+        mean: Mapping[str, np.ndarray],
+        std: Mapping[str, np.ndarray],
+        clip: float | None,
+    ) -> None:
+        """Copy external normalisation statistics (the ARS engine's snapshot) into the
+        encoder's buffers and switch internal normalisation on, so that the policy alone
+        reproduces what the rollouts did (for export and deployment)."""
+        normalizer = self.encoder.normalizer
+        if self.flat_observation and "" in mean:  # the engine's key for a flat observation
+            mean, std = {PROPRIO_KEY: mean[""]}, {PROPRIO_KEY: std[""]}
+        for key in normalizer.keys:
+            if key in mean:
+                normalizer.set_statistics(key, mean[key], std[key])
+        normalizer.clip = clip
+        normalizer.min_std = 1e-12  # the external std is already floored
+        self.encoder.normalize = True
+
+    def searched_parameter_names(self, subset: str) -> list[str]:
+        """Names (as in ``named_parameters``) of the parameters ARS searches for a subset."""
+        if subset not in SEARCH_SUBSETS:
+            raise ConfigError(f"search subset: {subset!r}; allowed: {', '.join(SEARCH_SUBSETS)}")
+        prefix = "head." if subset == "head" else ""
+        return [name for name, _ in self.named_parameters() if name.startswith(prefix)]
+
+    def parameter_counts(self) -> dict[str, int]:
+        counts = {f"encoder.cnn.{key}": parameter_count(cnn)
+                  for key, cnn in self.encoder.cnns.items()}
+        counts["encoder.projection"] = parameter_count(self.encoder.projection)
+        counts["encoder"] = parameter_count(self.encoder)
+        counts["head"] = parameter_count(self.head)
+        counts["total"] = parameter_count(self)
+        return counts
+
+
+def observation_shapes(observation_space: gym.Space | Mapping) -> tuple[dict[str, tuple], bool]:
+    """Shapes per key from a Gymnasium Dict/Box space or a plain {key: shape} mapping.
+
+    Returns (shapes, flat): flat is True for a Box space, which becomes {"proprio": shape}.
+    """
+    if isinstance(observation_space, gym.spaces.Box):
+        if len(observation_space.shape) != 1:
+            raise ConfigError(f"observation space: a flat Box must be 1-d, got "
+                              f"{observation_space.shape}")
+        return {PROPRIO_KEY: tuple(observation_space.shape)}, True
+    if isinstance(observation_space, gym.spaces.Dict):
+        return {key: tuple(space.shape) for key, space in observation_space.spaces.items()}, False
+    if isinstance(observation_space, Mapping):
+        return {key: tuple(getattr(v, "shape", v)) for key, v in observation_space.items()}, False
+    raise ConfigError(f"observation space: expected a gymnasium Box or Dict, got "
+                      f"{type(observation_space).__name__}")
+
+
+def build_encoder(config: VisualPolicyConfig, shapes: Mapping[str, tuple]) -> Encoder:
+    if PROPRIO_KEY not in shapes:
+        raise ConfigError(f"observation space: needs a {PROPRIO_KEY!r} key, got {sorted(shapes)}")
+    camera_shapes = {key: shape for key, shape in shapes.items()
+                     if key not in (PROPRIO_KEY, GOAL_KEY)}
+    for key, shape in camera_shapes.items():
+        if len(shape) not in (2, 3):
+            raise ConfigError(f"observation space: key {key!r} has shape {shape}; images are "
+                              f"(H, W) or (C, H, W); other keys allowed: {PROPRIO_KEY}, {GOAL_KEY}")
+    goal_dim = int(np.prod(shapes[GOAL_KEY])) if GOAL_KEY in shapes else 0
+    return Encoder(
+        camera_shapes,
+        proprio_dim=int(np.prod(shapes[PROPRIO_KEY])),
+        goal_dim=goal_dim,
+        latent_dim=config.latent_dim,
+        conv_channels=config.conv_channels,
+        camera_features=config.camera_features,
+        normalize=config.normalize_observations,
+        clip_observations=config.clip_observations,
+        min_std=config.min_std,
+    )
+
+
+def build_policy(
+    config: VisualPolicyConfig,
+    observation_space: gym.Space | Mapping,
+    action_space: gym.spaces.Box,
+    generator: torch.Generator,
+) -> VisualPolicy:
+    """The paper's policy for these spaces, with parameters drawn from ``generator``."""
+    config.validate()
+    if not isinstance(action_space, gym.spaces.Box) or len(action_space.shape) != 1:
+        raise ConfigError(f"action space: expected a 1-d gymnasium Box, got {action_space}")
+    shapes, flat = observation_shapes(observation_space)
+    # Module construction draws from the global generator; keep it untouched and re-draw below.
+    with torch.random.fork_rng(devices=[]):
+        encoder = build_encoder(config, shapes)
+        head = PolicyHead(config.latent_dim + encoder.proprio_dim, action_space.low,
+                          action_space.high, hidden=config.head_hidden)
+        policy = VisualPolicy(encoder, head, flat_observation=flat)
+    init_parameters(policy, generator)
+    return policy
+
+
+def make_visual_policy(
+    observation_space: gym.Space,
+    action_space: gym.spaces.Box,
+    generator: torch.Generator,
+    config: VisualPolicyConfig | None = None,
+    **kwargs: object,
+) -> VisualPolicy:
+    """Factory in the ARS engine's form ``(obs_space, action_space, generator, **kwargs)``.
+
+    kwargs are `VisualPolicyConfig` fields (``policy.kwargs`` in a run config), or ``config``
+    a whole `VisualPolicyConfig` (the trainers pass that: unpickling it in a spawned worker
+    imports this module, which registers the ``visual`` policy name there too).
+    """
+    fields = set(VisualPolicyConfig.__dataclass_fields__)
+    unknown = sorted(set(kwargs) - fields)
+    if unknown:
+        raise ConfigError(f"policy.kwargs: unknown {unknown}; allowed: {', '.join(sorted(fields))}")
+    values = dict(kwargs)
+    if "head_hidden" in values:
+        values["head_hidden"] = tuple(int(h) for h in values["head_hidden"])  # YAML gives a list
+    if config is not None:
+        config = dataclasses.replace(config, **values)
+    else:
+        config = VisualPolicyConfig(**values)
+    return build_policy(config, observation_space, action_space, generator)
+
+
+def _register() -> None:
+    from piars.runtime.policies import POLICIES, register_policy
+
+    if "visual" not in POLICIES:
+        register_policy("visual", make_visual_policy)
+
+
+_register()

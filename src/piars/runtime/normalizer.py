@@ -1,0 +1,138 @@
+"""Running mean and standard deviation of observations (ARS V2, paper A.4).
+
+Observations are a flat array or a dict of arrays (Gymnasium Box or Dict spaces); statistics
+are kept per key. Within an iteration the workers normalise with a frozen snapshot and collect
+the moments of what they saw, one set per rollout; the learner merges the sets at the end of the
+iteration in the order of the rollouts, so the result does not depend on the worker count.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+Observation = np.ndarray | Mapping[str, np.ndarray]
+
+# The key under which a flat (non-dict) observation is stored.
+FLAT_KEY = ""
+
+# A feature whose standard deviation is below this is left unscaled (std taken as 1).
+MIN_STD = 1e-8
+
+
+def _items(obs: Observation) -> Iterable[tuple[str, np.ndarray]]:
+    if isinstance(obs, Mapping):
+        return sorted(obs.items())
+    return ((FLAT_KEY, obs),)
+
+
+@dataclass
+class Moments:
+    """Count, mean and sum of squared deviations (float64), mergeable (Chan et al.)."""
+
+    count: int
+    mean: np.ndarray
+    m2: np.ndarray
+
+    @classmethod
+    def empty(cls, shape: tuple[int, ...]) -> Moments:
+        return cls(0, np.zeros(shape, np.float64), np.zeros(shape, np.float64))
+
+    @classmethod
+    def from_batch(cls, batch: np.ndarray) -> Moments:
+        x = np.asarray(batch, dtype=np.float64)
+        mean = x.mean(axis=0)
+        return cls(int(x.shape[0]), mean, ((x - mean) ** 2).sum(axis=0))
+
+    def merge(self, other: Moments) -> None:
+        if other.count == 0:
+            return
+        if self.count == 0:
+            self.count, self.mean, self.m2 = other.count, other.mean.copy(), other.m2.copy()
+            return
+        total = self.count + other.count
+        delta = other.mean - self.mean
+        self.mean = self.mean + delta * (other.count / total)
+        self.m2 = self.m2 + other.m2 + delta**2 * (self.count * other.count / total)
+        self.count = total
+
+    def std(self) -> np.ndarray:
+        if self.count < 2:
+            return np.ones_like(self.mean)
+        std = np.sqrt(self.m2 / (self.count - 1))
+        return np.where(std < MIN_STD, 1.0, std)
+
+
+@dataclass(frozen=True)
+class NormalizerSnapshot:
+    """Frozen mean and std per key: what the workers normalise with during one iteration."""
+
+    mean: dict[str, np.ndarray]
+    std: dict[str, np.ndarray]
+    clip: float | None = None
+
+    def __call__(self, obs: Observation) -> Observation:
+        if isinstance(obs, Mapping):
+            return {k: self._one(k, v) for k, v in obs.items()}
+        return self._one(FLAT_KEY, obs)
+
+    def _one(self, key: str, value: np.ndarray) -> np.ndarray:
+        mean = self.mean.get(key)
+        if mean is None:  # keys without statistics pass through
+            return value
+        out = (np.asarray(value, np.float64) - mean) / self.std[key]
+        if self.clip is not None:
+            out = np.clip(out, -self.clip, self.clip)
+        return out
+
+
+class MomentsCollector:
+    """Collects the observations of one rollout and turns them into per-key moments."""
+
+    def __init__(self) -> None:
+        self._rows: dict[str, list[np.ndarray]] = {}
+
+    def add(self, obs: Observation) -> None:
+        for key, value in _items(obs):
+            self._rows.setdefault(key, []).append(np.asarray(value))
+
+    def moments(self) -> dict[str, Moments]:
+        return {k: Moments.from_batch(np.stack(rows)) for k, rows in self._rows.items()}
+
+
+class ObservationNormalizer:
+    """Running statistics on the learner; per key for dict observations."""
+
+    def __init__(self, clip: float | None = None) -> None:
+        self.clip = clip
+        self.moments: dict[str, Moments] = {}
+
+    def snapshot(self) -> NormalizerSnapshot:
+        mean = {k: m.mean.copy() for k, m in self.moments.items()}
+        std = {k: m.std() for k, m in self.moments.items()}
+        return NormalizerSnapshot(mean, std, self.clip)
+
+    def merge(self, per_rollout: Iterable[Mapping[str, Moments]]) -> None:
+        """Merge rollout statistics in the given order (the order of the rollouts)."""
+        for stats in per_rollout:
+            for key in sorted(stats):
+                if key not in self.moments:
+                    self.moments[key] = Moments.empty(stats[key].mean.shape)
+                self.moments[key].merge(stats[key])
+
+    @property
+    def count(self) -> int:
+        return max((m.count for m in self.moments.values()), default=0)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"clip": self.clip,
+                "moments": {k: (m.count, m.mean.copy(), m.m2.copy())
+                            for k, m in self.moments.items()}}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.clip = state["clip"]
+        self.moments = {k: Moments(int(c), np.array(mean), np.array(m2))
+                        for k, (c, mean, m2) in state["moments"].items()}

@@ -1,0 +1,375 @@
+"""Convex MPC: physics of the solution, constraints, swing legs, schedule preview, failures."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from piars.envs.control.gait import TROT, GaitScheduler
+from piars.envs.control.mpc import (
+    ConvexMPC,
+    MPCDesired,
+    MPCParams,
+    MPCState,
+    rotation_roll_pitch,
+)
+from piars.errors import ConfigError
+
+PARAMS = MPCParams()
+MG = PARAMS.mass_kg * PARAMS.gravity_mps2
+H = PARAMS.horizon_steps
+# Feet under the hips of the standing Laikago, relative to the base origin (yaw frame).
+FEET = np.array(
+    [[0.17, -0.12, -0.45], [0.17, 0.12, -0.45], [-0.24, -0.12, -0.45], [-0.24, 0.12, -0.45]]
+)
+
+
+def standing_state(**kw) -> MPCState:
+    args = dict(
+        roll_rad=0.0,
+        pitch_rad=0.0,
+        com_height_m=0.45,
+        com_velocity_yaw=np.zeros(3),
+        angular_velocity_yaw=np.zeros(3),
+    )
+    args.update(kw)
+    return MPCState(**args)
+
+
+def desired(**kw) -> MPCDesired:
+    args = dict(
+        com_height_m=0.45,
+        com_velocity_yaw=np.zeros(2),
+        roll_rad=0.0,
+        pitch_rad=0.0,
+        yaw_rate_radps=0.0,
+    )
+    args.update(kw)
+    return MPCDesired(**args)
+
+
+def all_stance() -> np.ndarray:
+    return np.ones((H, 4), dtype=bool)
+
+
+def net_moment(forces: np.ndarray, feet: np.ndarray = FEET) -> np.ndarray:
+    return np.cross(feet, forces).sum(axis=0)
+
+
+def check_constraints(forces: np.ndarray, stance: np.ndarray, tol_n: float = 1e-9) -> None:
+    mu = PARAMS.friction_coeff
+    fz = forces[..., 2]
+    on = stance.astype(bool)
+    assert np.all(fz[on] >= PARAMS.fz_min_factor * MG - tol_n)
+    assert np.all(fz[on] <= PARAMS.fz_max_factor * MG + tol_n)
+    assert np.all(np.abs(forces[..., 0][on]) <= mu * fz[on] + tol_n)
+    assert np.all(np.abs(forces[..., 1][on]) <= mu * fz[on] + tol_n)
+    assert np.all(forces[~on] == 0.0)
+
+
+def test_standing_supports_weight() -> None:
+    mpc = ConvexMPC()
+    sol = mpc.solve(standing_state(), desired(), FEET, all_stance())
+    assert sol.ok, sol.status
+    total = sol.forces_yaw.sum(axis=0)
+    # The force regularisation lets the last horizon steps sag; step 0 compensates by ~1-2 %.
+    assert total[2] == pytest.approx(MG, rel=0.03)
+    assert np.all(np.abs(total[:2]) < 0.01 * MG)
+    # Front feet are closer to the CoM than rear feet: they carry more.
+    assert sol.forces_yaw[0, 2] > sol.forces_yaw[2, 2]
+    assert np.all(np.abs(net_moment(sol.forces_yaw)) < 1.0)
+    check_constraints(sol.plan_forces_yaw, all_stance())
+
+
+def test_condensing_matches_a_rollout_least_squares() -> None:
+    """Unconstrained optimum of a cost built by rolling the discrete model out step by step."""
+    mpc = ConvexMPC(MPCParams(eps_abs=1e-8, eps_rel=1e-8, max_iter=100000))
+    state = standing_state(
+        roll_rad=0.03,
+        pitch_rad=-0.02,
+        angular_velocity_yaw=np.array([0.1, -0.05, 0.02]),
+        com_velocity_yaw=np.array([0.1, 0.0, 0.0]),
+    )
+    des = desired(com_velocity_yaw=np.array([0.15, 0.02]), yaw_rate_radps=0.1)
+    schedule = all_stance()
+    schedule[4:, 1] = False
+    schedule[:3, 2] = False
+    sol = mpc.solve(state, des, FEET, schedule)
+    assert sol.ok
+
+    a_d, b_d = mpc.discrete_model(state.roll_rad, state.pitch_rad, FEET)
+    x0 = np.concatenate(
+        (
+            [0.03, -0.02, 0.0, 0.0, 0.0, 0.45],
+            [0.1, -0.05, 0.02],
+            [0.1, 0.0, 0.0],
+            [-PARAMS.gravity_mps2],
+        )
+    )
+    w = np.asarray(PARAMS.weights)
+    var = [(k, leg) for k in range(H) for leg in range(4) if schedule[k, leg]]
+    n = 3 * len(var)
+    # Each predicted state is affine in the stacked forces: x_k = c_k + G_k u.
+    c = x0.copy()
+    g = np.zeros((13, n))
+    rows_c, rows_g, targets = [], [], []
+    for k in range(H):
+        g = a_d @ g
+        c = a_d @ c
+        for i, (kk, leg) in enumerate(var):
+            if kk == k:
+                g[:, 3 * i : 3 * i + 3] += b_d[:, 3 * leg : 3 * leg + 3]
+        t = (k + 1) * PARAMS.dt_s
+        x_des = np.array(
+            [
+                0,
+                0,
+                t * 0.1,
+                t * 0.15,
+                t * 0.02,
+                0.45,
+                0,
+                0,
+                0.1,
+                0.15,
+                0.02,
+                0,
+                -PARAMS.gravity_mps2,
+            ]
+        )
+        rows_c.append(c.copy())
+        rows_g.append(g.copy())
+        targets.append(x_des)
+    sw = np.sqrt(np.tile(w, H))
+    big_g = np.vstack(rows_g) * sw[:, None]
+    resid = (np.concatenate(rows_c) - np.concatenate(targets)) * sw
+    hess = 2 * big_g.T @ big_g + PARAMS.force_regularization * np.eye(n)
+    u = np.linalg.solve(hess, -2 * big_g.T @ resid).reshape(-1, 3)
+    # Bounds inactive here (checked), so the QP optimum is this least-squares optimum.
+    assert np.all(u[:, 2] > PARAMS.fz_min_factor * MG + 1)
+    assert np.all(np.abs(u[:, :2]) < PARAMS.friction_coeff * u[:, 2:3])
+    expected = np.zeros((H, 4, 3))
+    for i, (k, leg) in enumerate(var):
+        expected[k, leg] = u[i]
+    np.testing.assert_allclose(sol.plan_forces_yaw, expected, atol=0.05)
+
+
+def test_zero_order_hold_is_exact() -> None:
+    mpc = ConvexMPC()
+    roll, pitch = 0.1, -0.2
+    a_d, b_d = mpc.discrete_model(roll, pitch, FEET)
+    a_c, b_c = mpc._continuous_model(roll, pitch, FEET)
+    aug = np.zeros((25, 25))
+    aug[:13, :13] = a_c
+    aug[:13, 13:] = b_c
+    ref = scipy.linalg.expm(aug * PARAMS.dt_s)
+    np.testing.assert_allclose(a_d, ref[:13, :13], atol=1e-12)
+    np.testing.assert_allclose(b_d, ref[:13, 13:], atol=1e-12)
+
+
+def test_inertia_rotation_convention() -> None:
+    r = rotation_roll_pitch(0.2, -0.3)
+    rx = np.array([[1, 0, 0], [0, np.cos(0.2), -np.sin(0.2)], [0, np.sin(0.2), np.cos(0.2)]])
+    ry = np.array([[np.cos(-0.3), 0, np.sin(-0.3)], [0, 1, 0], [-np.sin(-0.3), 0, np.cos(-0.3)]])
+    np.testing.assert_allclose(r, ry @ rx, atol=1e-12)
+
+
+def test_forces_satisfy_constraints_on_trot_states() -> None:
+    rng = np.random.default_rng(0)
+    mpc = ConvexMPC()
+    sched = GaitScheduler(TROT)
+    for k in range(60):
+        t = 0.013 * k
+        sched.update(t, sched.desired_leg_states == 0)
+        schedule = sched.contact_schedule(H, PARAMS.dt_s)
+        state = standing_state(
+            roll_rad=rng.uniform(-0.1, 0.1),
+            pitch_rad=rng.uniform(-0.1, 0.1),
+            com_height_m=rng.uniform(0.4, 0.48),
+            com_velocity_yaw=rng.uniform(-0.5, 0.5, 3),
+            angular_velocity_yaw=rng.uniform(-0.5, 0.5, 3),
+        )
+        des = desired(
+            com_velocity_yaw=rng.uniform(-0.5, 0.5, 2), yaw_rate_radps=rng.uniform(-0.3, 0.3)
+        )
+        feet = FEET + rng.uniform(-0.05, 0.05, FEET.shape)
+        sol = mpc.solve(state, des, feet, schedule)
+        assert sol.ok, sol.status
+        check_constraints(sol.plan_forces_yaw, schedule)
+        np.testing.assert_array_equal(sol.forces_yaw, sol.plan_forces_yaw[0])
+
+
+def test_swing_legs_get_exactly_zero() -> None:
+    mpc = ConvexMPC()
+    schedule = all_stance()
+    schedule[:, [1, 2]] = False  # FL and RR swing: a trot diagonal
+    sol = mpc.solve(standing_state(), desired(), FEET, schedule)
+    assert sol.ok
+    assert np.all(sol.forces_yaw[[1, 2]] == 0.0)
+    assert np.all(sol.plan_forces_yaw[:, [1, 2]] == 0.0)
+    assert sol.forces_yaw[:, 2].sum() == pytest.approx(MG, rel=0.05)
+
+
+def test_forward_velocity_command_pushes_forward() -> None:
+    mpc = ConvexMPC()
+    sol = mpc.solve(
+        standing_state(), desired(com_velocity_yaw=np.array([0.5, 0.0])), FEET, all_stance()
+    )
+    assert sol.ok
+    total = sol.forces_yaw.sum(axis=0)
+    assert total[0] > 0.02 * MG
+    assert abs(total[1]) < 0.2 * total[0]
+
+
+def test_lateral_velocity_command_pushes_sideways() -> None:
+    mpc = ConvexMPC()
+    sol = mpc.solve(
+        standing_state(), desired(com_velocity_yaw=np.array([0.0, -0.4])), FEET, all_stance()
+    )
+    assert sol.ok
+    assert sol.forces_yaw.sum(axis=0)[1] < -0.02 * MG
+
+
+def test_attitude_errors_give_restoring_moments() -> None:
+    mpc = ConvexMPC()
+    sol = mpc.solve(standing_state(roll_rad=0.1), desired(), FEET, all_stance())
+    assert sol.ok
+    assert net_moment(sol.forces_yaw)[0] < -1.0
+    mpc.reset()
+    sol = mpc.solve(standing_state(pitch_rad=-0.1), desired(), FEET, all_stance())
+    assert sol.ok
+    assert net_moment(sol.forces_yaw)[1] > 1.0
+    mpc.reset()
+    sol = mpc.solve(standing_state(), desired(yaw_rate_radps=0.3), FEET, all_stance())
+    assert sol.ok
+    assert net_moment(sol.forces_yaw)[2] > 0.5
+
+
+def test_height_error_changes_vertical_force() -> None:
+    mpc = ConvexMPC()
+    low = mpc.solve(standing_state(com_height_m=0.40), desired(), FEET, all_stance())
+    high = mpc.solve(standing_state(com_height_m=0.50), desired(), FEET, all_stance())
+    assert low.ok and high.ok
+    assert low.forces_yaw[:, 2].sum() > MG * 1.1
+    assert high.forces_yaw[:, 2].sum() < MG * 0.9
+
+
+def test_horizon_schedule_changes_the_solution() -> None:
+    constant = all_stance()
+    constant[:, [1, 2]] = False
+    varying = constant.copy()
+    varying[4:, [1, 2]] = True  # FL/RR touch down after 0.1 s
+    varying[6:, [0, 3]] = False  # and FR/RL lift off
+    a = ConvexMPC().solve(standing_state(roll_rad=0.05), desired(), FEET, constant)
+    b = ConvexMPC().solve(standing_state(roll_rad=0.05), desired(), FEET, varying)
+    assert a.ok and b.ok
+    assert np.abs(a.forces_yaw - b.forces_yaw).max() > 1.0
+    assert np.all(b.plan_forces_yaw[6:, [0, 3]] == 0.0)
+    assert np.all(b.plan_forces_yaw[4:, [1, 2], 2] > 0.0)
+
+
+def test_non_finite_input_gives_not_ok() -> None:
+    mpc = ConvexMPC()
+    bad = standing_state(com_velocity_yaw=np.array([np.nan, 0.0, 0.0]))
+    sol = mpc.solve(bad, desired(), FEET, all_stance())
+    assert not sol.ok and "non-finite" in sol.status
+    assert np.all(sol.forces_yaw == 0.0)
+    feet = FEET.copy()
+    feet[2, 1] = np.inf
+    assert not mpc.solve(standing_state(), desired(), feet, all_stance()).ok
+    assert not mpc.solve(standing_state(), desired(com_height_m=np.nan), FEET, all_stance()).ok
+    # The controller recovers on the next good input.
+    assert mpc.solve(standing_state(), desired(), FEET, all_stance()).ok
+
+
+def test_no_stance_leg_is_not_a_failure() -> None:
+    sol = ConvexMPC().solve(standing_state(), desired(), FEET, np.zeros((H, 4), dtype=bool))
+    assert sol.ok
+    assert np.all(sol.forces_yaw == 0.0)
+
+
+def test_warm_start_reduces_iterations_and_reset() -> None:
+    mpc = ConvexMPC()
+    args = (
+        standing_state(roll_rad=0.05),
+        desired(com_velocity_yaw=np.array([0.3, 0.0])),
+        FEET,
+        all_stance(),
+    )
+    cold = mpc.solve(*args)
+    warm = mpc.solve(*args)
+    assert cold.ok and warm.ok
+    assert warm.iterations < cold.iterations
+    np.testing.assert_allclose(warm.forces_yaw, cold.forces_yaw, atol=0.5)
+    mpc.reset()
+    again = mpc.solve(*args)
+    assert again.ok
+    np.testing.assert_allclose(again.forces_yaw, cold.forces_yaw, atol=0.5)
+
+
+def test_bad_shapes_and_params_raise() -> None:
+    mpc = ConvexMPC()
+    with pytest.raises(ConfigError):
+        mpc.solve(standing_state(), desired(), FEET[:3], all_stance())
+    with pytest.raises(ConfigError):
+        mpc.solve(standing_state(), desired(), FEET, np.ones((5, 4), dtype=bool))
+    with pytest.raises(ConfigError):
+        MPCParams(weights=(1.0,) * 12)
+    with pytest.raises(ConfigError):
+        MPCParams(mass_kg=-1.0)
+
+
+def test_composite_inertia_constant_matches_the_urdf() -> None:
+    """LAIKAGO_COMPOSITE_INERTIA_KGM2 is the whole-body inertia of the standing URDF model."""
+    pybullet = pytest.importorskip("pybullet")
+    import pybullet_data
+
+    from piars.envs.control.mpc import LAIKAGO_COMPOSITE_INERTIA_KGM2
+
+    cid = pybullet.connect(pybullet.DIRECT)
+    try:
+        pybullet.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=cid)
+        robot = pybullet.loadURDF(
+            "laikago/laikago_toes_zup.urdf",
+            [0, 0, 0.5],
+            flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=cid,
+        )
+        revolute = [
+            j
+            for j in range(pybullet.getNumJoints(robot, physicsClientId=cid))
+            if pybullet.getJointInfo(robot, j, physicsClientId=cid)[2] == pybullet.JOINT_REVOLUTE
+        ]
+        for j, angle in zip(revolute, [0.0, 0.67, -1.25] * 4, strict=True):
+            pybullet.resetJointState(robot, j, angle, physicsClientId=cid)
+        parts = []
+        for link in [-1, *range(pybullet.getNumJoints(robot, physicsClientId=cid))]:
+            dyn = pybullet.getDynamicsInfo(robot, link, physicsClientId=cid)
+            if link == -1:
+                pos, orn = pybullet.getBasePositionAndOrientation(robot, physicsClientId=cid)
+                pos, orn = pybullet.multiplyTransforms(pos, orn, dyn[3], dyn[4])
+            else:
+                state = pybullet.getLinkState(
+                    robot, link, computeForwardKinematics=1, physicsClientId=cid
+                )
+                pos, orn = state[0], state[1]
+            rot = np.array(pybullet.getMatrixFromQuaternion(orn)).reshape(3, 3)
+            parts.append((dyn[0], np.array(pos), rot @ np.diag(dyn[2]) @ rot.T))
+    finally:
+        pybullet.disconnect(cid)
+    mass = sum(m for m, _, _ in parts)
+    com = sum(m * x for m, x, _ in parts) / mass
+    inertia = sum(
+        i + m * ((x - com) @ (x - com) * np.eye(3) - np.outer(x - com, x - com))
+        for m, x, i in parts
+    )
+    assert mass == pytest.approx(PARAMS.mass_kg, abs=1e-6)
+    np.testing.assert_allclose(np.diag(inertia), LAIKAGO_COMPOSITE_INERTIA_KGM2, atol=0.005)
+
+
+def test_unsolved_qp_gives_not_ok_without_raising() -> None:
+    # One ADMM iteration cannot converge from a cold start: the status is reported, not raised.
+    mpc = ConvexMPC(MPCParams(max_iter=1))
+    sol = mpc.solve(standing_state(roll_rad=0.1), desired(), FEET, all_stance())
+    assert not sol.ok
+    assert sol.status == "maximum iterations reached"
+    assert np.all(sol.forces_yaw == 0.0)

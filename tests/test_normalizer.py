@@ -1,0 +1,73 @@
+"""Running mean/std: per-rollout moments merged in order, flat and dict observations."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from piars.runtime.normalizer import (
+    FLAT_KEY,
+    Moments,
+    MomentsCollector,
+    ObservationNormalizer,
+)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.integers(1, 40), min_size=1, max_size=8), st.integers(0, 1000))
+def test_merged_moments_equal_the_moments_of_all_data(sizes, seed):
+    rng = np.random.default_rng(seed)
+    chunks = [rng.normal(3.0, 2.0, size=(n, 4)) for n in sizes]
+    norm = ObservationNormalizer()
+    norm.merge({FLAT_KEY: Moments.from_batch(c)} for c in chunks)
+    data = np.concatenate(chunks)
+    m = norm.moments[FLAT_KEY]
+    assert m.count == len(data)
+    assert np.allclose(m.mean, data.mean(0))
+    if len(data) > 1:
+        assert np.allclose(m.std(), data.std(0, ddof=1))
+
+
+def test_merge_order_fixed_gives_identical_bits_whatever_the_grouping():
+    rng = np.random.default_rng(0)
+    stats = [{FLAT_KEY: Moments.from_batch(rng.normal(size=(50, 3)))} for _ in range(6)]
+    a, b = ObservationNormalizer(), ObservationNormalizer()
+    a.merge(stats)
+    b.merge(stats[:2])
+    b.merge(stats[2:])  # same order, two calls (two workers' batches)
+    assert np.array_equal(a.moments[FLAT_KEY].mean, b.moments[FLAT_KEY].mean)
+    assert np.array_equal(a.moments[FLAT_KEY].m2, b.moments[FLAT_KEY].m2)
+
+
+def test_dict_observations_are_normalised_per_key():
+    rng = np.random.default_rng(1)
+    collector = MomentsCollector()
+    for _ in range(200):
+        collector.add({"proprio": rng.normal(5.0, 2.0, size=3),
+                       "depth_front": rng.normal(-1.0, 0.5, size=(2, 4))})
+    norm = ObservationNormalizer()
+    norm.merge([collector.moments()])
+    snap = norm.snapshot()
+    assert set(snap.mean) == {"proprio", "depth_front"}
+    assert snap.mean["depth_front"].shape == (2, 4)
+    out = snap({"proprio": np.full(3, 5.0), "depth_front": np.full((2, 4), -1.0),
+                "goal": np.ones(2)})
+    assert np.all(np.abs(out["proprio"]) < 0.5) and np.all(np.abs(out["depth_front"]) < 0.5)
+    assert np.array_equal(out["goal"], np.ones(2))  # no statistics: passed through
+
+
+def test_empty_normaliser_is_the_identity_and_constant_features_are_not_scaled():
+    norm = ObservationNormalizer()
+    x = np.array([1.0, -2.0])
+    assert np.array_equal(norm.snapshot()(x), x)
+    norm.merge([{FLAT_KEY: Moments.from_batch(np.array([[1.0, 0.0], [1.0, 2.0], [1.0, 4.0]]))}])
+    out = norm.snapshot()(np.array([3.0, 2.0]))
+    assert np.allclose(out, [2.0, 0.0])
+
+
+def test_clip_and_state_round_trip():
+    norm = ObservationNormalizer(clip=1.0)
+    norm.merge([{FLAT_KEY: Moments.from_batch(np.random.default_rng(2).normal(size=(30, 2)))}])
+    other = ObservationNormalizer()
+    other.load_state_dict(norm.state_dict())
+    assert np.array_equal(other.snapshot()(np.array([100.0, -100.0])), [1.0, -1.0])
+    assert np.array_equal(other.moments[FLAT_KEY].m2, norm.moments[FLAT_KEY].m2)
