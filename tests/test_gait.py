@@ -139,3 +139,11 @@ def test_bad_params() -> None:
         GaitParams(0.3, 0.6, (0.0, 0.5, 1.5, 0.0))
     with pytest.raises(ConfigError):
         GaitScheduler(TROT, contact_check_phase=1.5)
+
+
+def test_custom_gait_starting_in_swing_lifts_off_at_first_update() -> None:
+    sched = GaitScheduler(GaitParams(0.3, 0.6, (0.7, 0.0, 0.0, 0.7)))
+    assert np.all(sched.leg_states == LegState.STANCE)
+    assert sched.normalized_phase[FR] == 0.0
+    sched.update(0.001, np.ones(4, dtype=bool))
+    np.testing.assert_array_equal(sched.lifted_off, [True, False, False, True])

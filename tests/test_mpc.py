@@ -80,7 +80,8 @@ def test_standing_supports_weight() -> None:
     check_constraints(sol.plan_forces_yaw, all_stance())
 
 
-def test_condensing_matches_a_rollout_least_squares() -> None:
+@pytest.mark.parametrize("with_landing", [False, True])
+def test_condensing_matches_a_rollout_least_squares(with_landing: bool) -> None:
     """Unconstrained optimum of a cost built by rolling the discrete model out step by step."""
     mpc = ConvexMPC(MPCParams(eps_abs=1e-8, eps_rel=1e-8, max_iter=100000))
     state = standing_state(
@@ -92,11 +93,16 @@ def test_condensing_matches_a_rollout_least_squares() -> None:
     des = desired(com_velocity_yaw=np.array([0.15, 0.02]), yaw_rate_radps=0.1)
     schedule = all_stance()
     schedule[4:, 1] = False
-    schedule[:3, 2] = False
-    sol = mpc.solve(state, des, FEET, schedule)
+    schedule[:3, 2] = False  # RR in swing now, lands at step 3
+    landing = FEET + np.array([0.08, 0.01, -0.01]) if with_landing else None
+    sol = mpc.solve(state, des, FEET, schedule, landing_positions_yaw=landing)
     assert sol.ok
 
     a_d, b_d = mpc.discrete_model(state.roll_rad, state.pitch_rad, FEET)
+    if with_landing:
+        # Legs in swing now act from their landing positions once they are down.
+        _, b_landing = mpc.discrete_model(state.roll_rad, state.pitch_rad, landing)
+        b_d[:, 6:9] = b_landing[:, 6:9]
     x0 = np.concatenate(
         (
             [0.03, -0.02, 0.0, 0.0, 0.0, 0.45],
@@ -373,3 +379,86 @@ def test_unsolved_qp_gives_not_ok_without_raising() -> None:
     assert not sol.ok
     assert sol.status == "maximum iterations reached"
     assert np.all(sol.forces_yaw == 0.0)
+
+
+# --- closed loop on a rigid body ------------------------------------------------------------
+HIPS_XY = np.array([[0.2, -0.12], [0.2, 0.12], [-0.22, -0.12], [-0.22, 0.12]])
+
+
+def _rot_z(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rpy(rot: np.ndarray) -> tuple[float, float, float]:
+    return (
+        float(np.arctan2(rot[2, 1], rot[2, 2])),
+        float(np.arcsin(-rot[2, 0])),
+        float(np.arctan2(rot[1, 0], rot[0, 0])),
+    )
+
+
+def _trot_rigid_body(seconds: float, vx_des: float, yaw_rate: float, roll0: float) -> np.ndarray:
+    """Full nonlinear rigid body (URDF whole-body inertia, gyroscopic term) trotting under the
+    MPC (default parameters, so with the model's inertia mismatch) at 250 Hz; stance feet fixed
+    in the world, swing feet re-placed by a Raibert rule. Returns rows (t, roll, pitch, yaw, z,
+    vx_yaw, vy_yaw)."""
+    from piars.envs.control.gait import LegState
+    from piars.envs.control.mpc import LAIKAGO_COMPOSITE_INERTIA_KGM2
+
+    mpc = ConvexMPC()
+    m, g = PARAMS.mass_kg, PARAMS.gravity_mps2
+    inertia_body = np.diag(LAIKAGO_COMPOSITE_INERTIA_KGM2)
+    pos, vel, omega = np.array([0.0, 0.0, 0.45]), np.zeros(3), np.zeros(3)
+    rot = np.array(
+        [[1, 0, 0], [0, np.cos(roll0), -np.sin(roll0)], [0, np.sin(roll0), np.cos(roll0)]]
+    )
+    feet = np.column_stack([HIPS_XY, np.zeros(4)])
+    gait = GaitScheduler(TROT)
+    dt = 0.001
+    forces_world = np.zeros((4, 3))
+    log = []
+    for k in range(int(round(seconds / dt))):
+        gait.update(k * dt, gait.desired_leg_states == LegState.STANCE)
+        stance = gait.desired_leg_states == LegState.STANCE
+        yaw_rot = _rot_z(_rpy(rot)[2])
+        for leg in np.flatnonzero(~stance):
+            hip = pos[:2] + yaw_rot[:2, :2] @ HIPS_XY[leg]
+            v_des = yaw_rot[:2, :2] @ np.array([vx_des, 0.0])
+            feet[leg, :2] = hip + vel[:2] * TROT.stance_duration_s / 2 + 0.03 * (vel[:2] - v_des)
+        if k % 4 == 0:
+            roll, pitch, _ = _rpy(rot)
+            state = MPCState(roll, pitch, pos[2], yaw_rot.T @ vel, yaw_rot.T @ omega)
+            des = desired(com_velocity_yaw=np.array([vx_des, 0.0]), yaw_rate_radps=yaw_rate)
+            feet_yaw = (feet - pos) @ yaw_rot
+            sol = mpc.solve(state, des, feet_yaw, gait.contact_schedule(H, PARAMS.dt_s))
+            assert sol.ok, sol.status
+            forces_world = sol.forces_yaw @ yaw_rot.T
+        f = forces_world * stance[:, None]
+        inertia_world = rot @ inertia_body @ rot.T
+        torque = np.cross(feet - pos, f).sum(axis=0)
+        omega_dot = np.linalg.solve(inertia_world, torque - np.cross(omega, inertia_world @ omega))
+        vel = vel + (f.sum(axis=0) / m - np.array([0.0, 0.0, g])) * dt
+        pos = pos + vel * dt
+        omega = omega + omega_dot * dt
+        angle = np.linalg.norm(omega) * dt
+        if angle > 0:
+            axis = omega / np.linalg.norm(omega)
+            kx = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+            rot = (np.eye(3) + np.sin(angle) * kx + (1 - np.cos(angle)) * kx @ kx) @ rot
+        roll, pitch, yaw = _rpy(rot)
+        v_yaw = _rot_z(yaw).T @ vel
+        log.append((k * dt, roll, pitch, yaw, pos[2], v_yaw[0], v_yaw[1]))
+    return np.array(log)
+
+
+def test_closed_loop_trot_tracks_commands() -> None:
+    log = _trot_rigid_body(seconds=2.0, vx_des=0.3, yaw_rate=0.2, roll0=0.1)
+    late = log[log[:, 0] > 1.0]
+    assert np.abs(late[:, 1]).max() < 0.02  # the initial 0.1 rad roll is gone
+    assert np.abs(late[:, 2]).max() < 0.02
+    assert np.abs(late[:, 4] - 0.45).max() < 0.01
+    assert abs(late[:, 5].mean() - 0.3) < 0.05
+    assert abs(late[:, 6].mean()) < 0.03
+    yaw_rate = np.polyfit(late[:, 0], np.unwrap(late[:, 3]), 1)[0]
+    assert yaw_rate == pytest.approx(0.2, abs=0.02)

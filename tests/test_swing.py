@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from piars.envs.control.swing import swing_foot_position, swing_foot_velocity
+from piars.errors import ConfigError
 
 LIFTOFF = np.array([-0.05, -0.12, -0.45])
 LANDING = np.array([0.10, -0.11, -0.42])
@@ -74,3 +75,18 @@ def test_peak_height_scales_apex() -> None:
     low = sample(UP, peak=0.05)[:, 2].max()
     high = sample(UP, peak=0.10)[:, 2].max()
     assert high - low == pytest.approx(0.05, abs=1e-9)
+
+
+def test_horizontal_motion_ends_before_touchdown() -> None:
+    up = tilted_up(0.05, -0.1)
+    for phase in (0.8, 0.9, 0.97):
+        p = swing_foot_position(phase, LIFTOFF, LANDING, 0.08, up, horizontal_end_phase=0.8)
+        d = p - LANDING
+        # Only the component along world up is left: the foot comes straight down.
+        np.testing.assert_allclose(d - (d @ up) * up, 0.0, atol=1e-12)
+        assert d @ up > 0.0
+    # With the default end phase 1 the in-plane motion lasts the whole swing.
+    p = swing_foot_position(0.9, LIFTOFF, LANDING, 0.08, UP)
+    assert abs(p[0] - LANDING[0]) > 1e-4
+    with pytest.raises(ConfigError):
+        swing_foot_position(0.5, LIFTOFF, LANDING, 0.08, UP, horizontal_end_phase=0.0)

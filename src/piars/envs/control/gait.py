@@ -21,6 +21,7 @@ NUM_LEGS = 4
 # Times exactly on a phase boundary belong to the phase that starts there; without this guard
 # float round-off (0.05 + 0.25 != 0.3) would decide.
 _TIME_EPS_S = 1e-9
+_PHASE_MAX = float(np.nextafter(1.0, 0.0))  # phases lie in [0, 1)
 
 
 class LegState(enum.IntEnum):
@@ -28,6 +29,9 @@ class LegState(enum.IntEnum):
     SWING = 1
     EARLY_CONTACT = 2
     LOST_CONTACT = 3
+
+
+_STANCE, _SWING, _EARLY, _LOST = (int(s) for s in LegState)
 
 
 @dataclass(frozen=True)
@@ -76,25 +80,30 @@ class GaitScheduler:
         self.stance_duration_s = float(params.stance_duration_s)
         self.swing_duration_s = float(params.swing_duration_s)
         self._cycle_s = float(params.cycle_duration_s)
-        self._duty = float(params.duty_factor)
         self._offsets_s = np.asarray(params.initial_phases, dtype=np.float64) * self._cycle_s
+        self._offsets_list = self._offsets_s.tolist()
         self.leg_states = np.zeros(NUM_LEGS, dtype=np.int64)
         self.desired_leg_states = np.zeros(NUM_LEGS, dtype=np.int64)
         self.normalized_phase = np.zeros(NUM_LEGS)
         self.lifted_off = np.zeros(NUM_LEGS, dtype=bool)
         self.time_s = 0.0
         self._early_latched = np.zeros(NUM_LEGS, dtype=bool)
+        self._latched_list = [False] * NUM_LEGS
+        self._step_times: dict[tuple[int, float], np.ndarray] = {}
         self.reset()
 
     def reset(self) -> None:
-        """All legs in stance at time 0 (the schedule of every standard gait starts in stance)."""
+        """All legs in stance at time 0 (TROT and WALK start every leg in stance; a leg that a
+        custom gait schedules in swing at 0 starts at stance phase 0 and lifts off at the first
+        update)."""
         self.time_s = 0.0
-        self.leg_states[:] = LegState.STANCE
-        self.desired_leg_states[:] = LegState.STANCE
         self.lifted_off[:] = False
         self._early_latched[:] = False
+        self._latched_list = [False] * NUM_LEGS
         self._schedule_at(0.0, self.desired_leg_states, self.normalized_phase)
+        self.normalized_phase[self.desired_leg_states == LegState.SWING] = 0.0
         self.desired_leg_states[:] = LegState.STANCE
+        self.leg_states[:] = LegState.STANCE
 
     def _schedule_at(self, time_s: float, states_out: np.ndarray, phase_out: np.ndarray) -> None:
         in_cycle_s = np.mod(time_s + _TIME_EPS_S + self._offsets_s, self._cycle_s)
@@ -109,21 +118,39 @@ class GaitScheduler:
 
     def update(self, time_s: float, foot_contacts: np.ndarray) -> None:
         """Advance to `time_s` (seconds since reset) with the measured contacts (bool (4,))."""
-        contacts = np.asarray(foot_contacts, dtype=bool).reshape(NUM_LEGS)
-        previous_desired = self.desired_leg_states.copy()
+        contacts = np.asarray(foot_contacts, dtype=bool).reshape(NUM_LEGS).tolist()
         self.time_s = float(time_s)
-        self._schedule_at(self.time_s, self.desired_leg_states, self.normalized_phase)
-        swing = self.desired_leg_states == LegState.SWING
-        self.lifted_off[:] = swing & (previous_desired != LegState.SWING)
-        # A new swing (or any stance) clears the early-contact latch.
-        self._early_latched &= swing & ~self.lifted_off
-
-        checking = self.normalized_phase >= self.contact_check_phase
-        self._early_latched |= swing & checking & contacts
-        lost = ~swing & checking & ~contacts
-        self.leg_states[:] = self.desired_leg_states
-        self.leg_states[self._early_latched] = LegState.EARLY_CONTACT
-        self.leg_states[lost] = LegState.LOST_CONTACT
+        # A plain loop over four legs: several times faster than numpy on 4-element arrays.
+        t = self.time_s + _TIME_EPS_S
+        stance_s, swing_s, cycle_s = self.stance_duration_s, self.swing_duration_s, self._cycle_s
+        check = self.contact_check_phase
+        desired, states, phases, lifted = [], [], [], []
+        latched = self._latched_list
+        previous = self.desired_leg_states.tolist()
+        for leg in range(NUM_LEGS):
+            in_cycle = (t + self._offsets_list[leg]) % cycle_s
+            if in_cycle < stance_s:
+                phase = min(in_cycle / stance_s, _PHASE_MAX)
+                desired.append(_STANCE)
+                lifted.append(False)
+                latched[leg] = False
+                states.append(_LOST if phase >= check and not contacts[leg] else _STANCE)
+            else:
+                phase = min((in_cycle - stance_s) / swing_s, _PHASE_MAX)
+                new_swing = previous[leg] != _SWING
+                desired.append(_SWING)
+                lifted.append(new_swing)
+                if new_swing:
+                    latched[leg] = False  # a new swing clears the early-contact latch
+                if phase >= check and contacts[leg]:
+                    latched[leg] = True
+                states.append(_EARLY if latched[leg] else _SWING)
+            phases.append(phase)
+        self._early_latched[:] = latched
+        self.desired_leg_states[:] = desired
+        self.leg_states[:] = states
+        self.normalized_phase[:] = phases
+        self.lifted_off[:] = lifted
 
     def contact_schedule(self, horizon_steps: int, dt_s: float) -> np.ndarray:
         """Planned stance, bool (horizon_steps, 4); step k covers [t + k dt, t + (k+1) dt).
@@ -132,17 +159,24 @@ class GaitScheduler:
         not). Later steps follow the schedule, except that a leg latched in early contact stays
         in stance for the rest of its current swing, as the controller will treat it.
         """
-        steps = np.arange(horizon_steps, dtype=np.float64)[:, None]
-        times = self.time_s + _TIME_EPS_S + steps * dt_s + self._offsets_s[None, :]
-        in_cycle_s = np.mod(times, self._cycle_s)
+        key = (horizon_steps, dt_s)
+        step_times = self._step_times.get(key)
+        if step_times is None:
+            step_times = np.arange(horizon_steps, dtype=np.float64)[:, None] * dt_s
+            self._step_times[key] = step_times
+        in_cycle_s = np.mod(step_times + self._now_offsets(), self._cycle_s)
         plan = in_cycle_s < self.stance_duration_s
-        if np.any(self._early_latched):
+        if any(self._latched_list):
             # Remaining time of the current swing, measured from now.
             swing_left_s = (1.0 - self.normalized_phase) * self.swing_duration_s
-            within = steps * dt_s < swing_left_s[None, :] - _TIME_EPS_S
+            within = step_times < swing_left_s[None, :] - _TIME_EPS_S
             plan |= within & self._early_latched[None, :]
-        plan[0] = (self.leg_states == LegState.STANCE) | (self.leg_states == LegState.EARLY_CONTACT)
+        states = self.leg_states
+        plan[0] = (states == _STANCE) | (states == _EARLY)
         return plan
+
+    def _now_offsets(self) -> np.ndarray:
+        return (self.time_s + _TIME_EPS_S) + self._offsets_s[None, :]
 
     def phase_observation(self) -> np.ndarray:
         """(4,) in [-1, 1): the stance phase, or the swing phase minus 1 (scheduled state)."""

@@ -59,36 +59,35 @@ class COMVelocityEstimator:
 
     def __init__(self, params: EstimatorParams | None = None) -> None:
         self.params = params if params is not None else EstimatorParams()
-        self._gravity_world = np.array([0.0, 0.0, -self.params.gravity_mps2])
-        self._v = np.zeros(3)
+        self._v = [0.0, 0.0, 0.0]
         self._var = 1.0
-        self._buffer = np.zeros((1, 3))
+        self._buffer: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)]
         self._buffer_dt_s = -1.0
         self._count = 0
         self._next = 0
-        self._sum = np.zeros(3)
+        self._sum = [0.0, 0.0, 0.0]
         self.velocity_world = np.zeros(3)
         self.velocity_yaw = np.zeros(3)
         self.raw_odometry_world = np.zeros(3)  # last leg-odometry measurement (diagnostics)
         self.reset()
 
     def reset(self) -> None:
-        self._v[:] = 0.0
+        self._v = [0.0, 0.0, 0.0]
         self._var = self.params.initial_std_mps**2
         self._count = 0
         self._next = 0
-        self._sum = np.zeros(3)
+        self._sum = [0.0, 0.0, 0.0]
         self.velocity_world = np.zeros(3)
         self.velocity_yaw = np.zeros(3)
         self.raw_odometry_world = np.zeros(3)
 
     def _resize_buffer(self, dt_s: float) -> None:
         n = max(1, int(round(self.params.moving_average_window_s / dt_s)))
-        self._buffer = np.zeros((n, 3))
+        self._buffer = [(0.0, 0.0, 0.0)] * n
         self._buffer_dt_s = dt_s
         self._count = 0
         self._next = 0
-        self._sum = np.zeros(3)
+        self._sum = [0.0, 0.0, 0.0]
 
     def update(
         self,
@@ -103,62 +102,79 @@ class COMVelocityEstimator:
         """One filter step. Non-finite inputs are skipped (the estimate is kept)."""
         if not dt_s > 0.0:
             raise ConfigError(f"dt_s must be positive, got {dt_s!r}")
-        rot = np.asarray(rot_world_from_base, dtype=np.float64)
-        acc = np.asarray(accelerometer_base, dtype=np.float64)
-        gyro = np.asarray(gyroscope_base, dtype=np.float64)
-        feet = np.asarray(foot_positions_base, dtype=np.float64)
-        feet_vel = np.asarray(foot_velocities_base, dtype=np.float64)
-        on = np.asarray(stance, dtype=bool).reshape(NUM_LEGS)
         if abs(dt_s - self._buffer_dt_s) > 1e-9 * max(dt_s, 1.0):
             self._resize_buffer(dt_s)
         p = self.params
-
-        rot_ok = bool(np.isfinite(rot).all())
-        if rot_ok and np.isfinite(acc).all():
-            self._v += (rot @ acc + self._gravity_world) * dt_s
+        # Plain floats throughout: on 3-vectors they are several times faster than numpy.
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
+            np.asarray(rot_world_from_base, dtype=np.float64).ravel().tolist()
+        )
+        rot_ok = all(map(math.isfinite, (r00, r01, r02, r10, r11, r12, r20, r21, r22)))
+        ax, ay, az = np.asarray(accelerometer_base, dtype=np.float64).tolist()
+        v = self._v
+        if rot_ok and all(map(math.isfinite, (ax, ay, az))):
+            v[0] += (r00 * ax + r01 * ay + r02 * az) * dt_s
+            v[1] += (r10 * ax + r11 * ay + r12 * az) * dt_s
+            v[2] += (r20 * ax + r21 * ay + r22 * az - p.gravity_mps2) * dt_s
             self._var += (p.accel_noise_mps2 * dt_s) ** 2
 
-        n_on = int(np.count_nonzero(on))
+        on = np.asarray(stance, dtype=bool).reshape(NUM_LEGS).tolist()
+        n_on = sum(on)
         if n_on and rot_ok:
-            if n_on == NUM_LEGS:
-                r_sum = feet.sum(axis=0)
-                v_sum = feet_vel.sum(axis=0)
-            else:
-                r_sum = feet[on].sum(axis=0)
-                v_sum = feet_vel[on].sum(axis=0)
+            feet = np.asarray(foot_positions_base, dtype=np.float64).tolist()
+            feet_vel = np.asarray(foot_velocities_base, dtype=np.float64).tolist()
+            rx = ry = rz = sx = sy = sz = 0.0
+            for leg in range(NUM_LEGS):
+                if on[leg]:
+                    fx, fy, fz = feet[leg]
+                    gx, gy, gz = feet_vel[leg]
+                    rx, ry, rz = rx + fx, ry + fy, rz + fz
+                    sx, sy, sz = sx + gx, sy + gy, sz + gz
             # sum_i (v_i + omega x r_i) = sum_i v_i + omega x sum_i r_i.
-            wx, wy, wz = gyro
-            rx, ry, rz = r_sum
-            v_sum += (wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx)
-            z = rot @ v_sum
-            z *= -1.0 / n_on
-            if np.isfinite(z).all():
-                self.raw_odometry_world = z
+            wx, wy, wz = np.asarray(gyroscope_base, dtype=np.float64).tolist()
+            sx += wy * rz - wz * ry
+            sy += wz * rx - wx * rz
+            sz += wx * ry - wy * rx
+            k = -1.0 / n_on
+            zx = k * (r00 * sx + r01 * sy + r02 * sz)
+            zy = k * (r10 * sx + r11 * sy + r12 * sz)
+            zz = k * (r20 * sx + r21 * sy + r22 * sz)
+            if math.isfinite(zx) and math.isfinite(zy) and math.isfinite(zz):
+                self.raw_odometry_world = np.array([zx, zy, zz])
                 # Isotropic Q, R and initial covariance keep P = var * I exactly, so the
                 # 3x3 Kalman update reduces to a scalar gain.
                 meas_var = p.odometry_noise_mps**2 / n_on
                 gain = self._var / (self._var + meas_var)
-                self._v += gain * (z - self._v)
+                v[0] += gain * (zx - v[0])
+                v[1] += gain * (zy - v[1])
+                v[2] += gain * (zz - v[2])
                 self._var *= 1.0 - gain
 
         # Moving average through a ring buffer and a running sum.
         buf = self._buffer
+        total = self._sum
         if self._count == len(buf):
-            self._sum -= buf[self._next]
+            old = buf[self._next]
+            total[0] -= old[0]
+            total[1] -= old[1]
+            total[2] -= old[2]
         else:
             self._count += 1
-        buf[self._next] = self._v
-        self._sum += self._v
+        buf[self._next] = (v[0], v[1], v[2])
+        total[0] += v[0]
+        total[1] += v[1]
+        total[2] += v[2]
         self._next = (self._next + 1) % len(buf)
+        if self._next == 0:  # once per window, drop the running sum's round-off
+            total[:] = [sum(c) for c in zip(*buf[: self._count], strict=True)]
         clip = p.velocity_clip_mps
-        vw = np.minimum(np.maximum(self._sum / self._count, -clip), clip)
-        self.velocity_world = vw
+        vx, vy, vz = (min(max(c / self._count, -clip), clip) for c in total)
+        self.velocity_world = np.array([vx, vy, vz])
         if rot_ok:
-            yaw = math.atan2(rot[1, 0], rot[0, 0])
+            yaw = math.atan2(r10, r00)
             c, s = math.cos(yaw), math.sin(yaw)
         else:
             c, s = 1.0, 0.0
-        vx, vy, vz = vw
         self.velocity_yaw = np.array([c * vx + s * vy, -s * vx + c * vy, vz])
 
 

@@ -1,15 +1,22 @@
 """Swing-foot trajectory from lift-off to landing, in the base frame.
 
-The foot moves along the straight line from lift-off to landing with a quintic smooth-step in the
-swing phase (zero velocity and acceleration at both ends). Along the world-up direction it rises
-on a quintic smooth-step to an apex at phase 0.5, `peak_height_m` above the higher end point, and
-descends on another; each half is monotone, so the apex is the highest point exactly, and the
-path is C2 (the apex joins two curves whose first and second derivatives vanish there).
+Across the world-up direction the foot moves along the straight line from lift-off to landing on
+a quintic smooth-step that ends at `horizontal_end_phase` (default 1, the whole swing). An end
+phase below 1 (say 0.8) puts the foot above its target before it comes down, so a foot lagging
+its target under PD control still lands on it. Along
+world up it rises on a quintic smooth-step to an apex at phase 0.5, `peak_height_m` above the
+higher end point, and descends on another until phase 1; each half is monotone, so the apex is
+the highest point exactly. Every piece has zero velocity and acceleration at its ends, so the path
+is C2.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from piars.errors import ConfigError
 
 
 def _smoothstep(x: float) -> tuple[float, float]:
@@ -19,19 +26,29 @@ def _smoothstep(x: float) -> tuple[float, float]:
 
 
 def _profile(
-    phase: float, liftoff: np.ndarray, landing: np.ndarray, peak_height_m: float, up: np.ndarray
+    phase: float,
+    liftoff: np.ndarray,
+    landing: np.ndarray,
+    peak_height_m: float,
+    up: np.ndarray,
+    horizontal_end_phase: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Position and d(position)/d(phase)."""
+    if not 0.0 < horizontal_end_phase <= 1.0:
+        raise ConfigError(f"horizontal_end_phase must lie in (0, 1], got {horizontal_end_phase!r}")
     phase = min(max(float(phase), 0.0), 1.0)
-    p0 = np.asarray(liftoff, dtype=np.float64)
-    p1 = np.asarray(landing, dtype=np.float64)
-    u = np.asarray(up, dtype=np.float64)
-    u = u / np.linalg.norm(u)
-    delta = p1 - p0
-    h0 = float(u @ p0)
-    h1 = float(u @ p1)
+    # Plain floats: for 3-vectors they are several times faster than numpy calls.
+    x0, y0, z0 = (float(c) for c in liftoff)
+    x1, y1, z1 = (float(c) for c in landing)
+    ux, uy, uz = (float(c) for c in up)
+    norm = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / norm, uy / norm, uz / norm
+    dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
+    h0 = ux * x0 + uy * y0 + uz * z0
+    h1 = ux * x1 + uy * y1 + uz * z1
     apex = max(h0, h1) + peak_height_m
-    s, ds = _smoothstep(phase)
+    s, ds = _smoothstep(min(phase / horizontal_end_phase, 1.0))
+    ds /= horizontal_end_phase
     if phase < 0.5:
         v, dv = _smoothstep(2.0 * phase)
         height = h0 + (apex - h0) * v
@@ -41,10 +58,10 @@ def _profile(
         height = apex + (h1 - apex) * v
         dheight = 2.0 * (h1 - apex) * dv
     # Straight-line interpolation, with its component along u replaced by the height profile.
-    line = p0 + s * delta
-    line_height = h0 + s * (h1 - h0)
-    position = line + (height - line_height) * u
-    dposition = ds * delta + (dheight - ds * (h1 - h0)) * u
+    k = height - (h0 + s * (h1 - h0))
+    position = np.array([x0 + s * dx + k * ux, y0 + s * dy + k * uy, z0 + s * dz + k * uz])
+    dk = dheight - ds * (h1 - h0)
+    dposition = np.array([ds * dx + dk * ux, ds * dy + dk * uy, ds * dz + dk * uz])
     return position, dposition
 
 
@@ -54,12 +71,15 @@ def swing_foot_position(
     landing_base: np.ndarray,
     peak_height_m: float,
     up_base: np.ndarray,
+    horizontal_end_phase: float = 1.0,
 ) -> np.ndarray:
     """Foot target (3,) in the base frame at the normalised swing phase in [0, 1].
 
     `up_base` is world up expressed in the base frame, R_world_from_base.T @ [0, 0, 1].
     """
-    return _profile(phase, liftoff_base, landing_base, peak_height_m, up_base)[0]
+    return _profile(
+        phase, liftoff_base, landing_base, peak_height_m, up_base, horizontal_end_phase
+    )[0]
 
 
 def swing_foot_velocity(
@@ -69,8 +89,10 @@ def swing_foot_velocity(
     peak_height_m: float,
     up_base: np.ndarray,
     swing_duration_s: float,
+    horizontal_end_phase: float = 1.0,
 ) -> np.ndarray:
     """Foot target velocity (3,) in the base frame, m/s (the phase advances at 1 / duration)."""
-    return _profile(phase, liftoff_base, landing_base, peak_height_m, up_base)[1] / float(
-        swing_duration_s
-    )
+    d_dphase = _profile(
+        phase, liftoff_base, landing_base, peak_height_m, up_base, horizontal_end_phase
+    )[1]
+    return d_dphase / float(swing_duration_s)
