@@ -34,9 +34,10 @@ def random_obs(space, batch, seed=0):
             for key, s in space.spaces.items()}
 
 
-def make(seed=0, **kw):
+def make(seed=0, init="torch", **kw):
+    # PyTorch's initialisation by default here: the "scaled" one starts with a constant action.
     obs_space, act_space = spaces(**kw)
-    return build_policy(Cfg(), obs_space, act_space, torch.Generator().manual_seed(seed))
+    return build_policy(Cfg(init=init), obs_space, act_space, torch.Generator().manual_seed(seed))
 
 
 def cnn_count(channels=1):
@@ -70,7 +71,8 @@ def test_frame_stacking_changes_only_the_first_convolution():
 def test_forward_shapes_bounds_and_unbatched_act():
     obs_space, _ = spaces()
     act_space = gym.spaces.Box(TABLE_LOW.astype(np.float32), TABLE_HIGH.astype(np.float32))
-    policy = build_policy(Cfg(), obs_space, act_space, torch.Generator().manual_seed(1))
+    policy = build_policy(Cfg(init="torch"), obs_space, act_space,
+                          torch.Generator().manual_seed(1))
     batch = random_obs(obs_space, 7)
     with torch.no_grad():
         action = policy(batch).numpy()
@@ -128,8 +130,8 @@ def test_goal_is_concatenated_with_proprio():
     obs_space, _ = spaces(goal=True)
     batch = random_obs(obs_space, 2)
     with torch.no_grad():
-        a = policy(batch)
-        b = policy(dict(batch, goal=batch["goal"] + 5.0))
+        a = policy.encoder(batch)
+        b = policy.encoder(dict(batch, goal=batch["goal"] + 5.0))
     assert not torch.allclose(a, b)
     with pytest.raises(ConfigError, match="goal"):
         policy({k: v for k, v in batch.items() if k != "goal"})
@@ -182,12 +184,14 @@ def test_state_dict_carries_parameters_and_normaliser():
 
 def test_seeded_construction_leaves_the_global_generator_alone():
     before = torch.random.get_rng_state()
-    a, b, c = make(seed=5), make(seed=5), make(seed=6)
-    assert torch.equal(torch.random.get_rng_state(), before)
-    for (name, pa), (_, pb), (_, pc) in zip(a.named_parameters(), b.named_parameters(),
-                                            c.named_parameters(), strict=True):
-        assert torch.equal(pa, pb), name
-        assert not torch.equal(pa, pc), name
+    for init in ("torch", "scaled"):
+        a, b, c = make(seed=5, init=init), make(seed=5, init=init), make(seed=6, init=init)
+        assert torch.equal(torch.random.get_rng_state(), before)
+        for (name, pa), (_, pb), (_, pc) in zip(a.named_parameters(), b.named_parameters(),
+                                                c.named_parameters(), strict=True):
+            assert torch.equal(pa, pb), name
+            if pa.abs().sum() > 0:  # zero biases and the zero output layer match anyway
+                assert not torch.equal(pa, pc), name
 
 
 def test_search_subsets():
@@ -229,3 +233,31 @@ def test_absorbing_external_statistics_reproduces_external_normalisation():
         torch.testing.assert_close(external(batch), expected, rtol=1e-4, atol=1e-5)
     with pytest.raises(ConfigError, match="policy.kwargs"):
         make_visual_policy(obs_space, act_space, gen, hidden_units=3)
+
+
+def test_scaled_initialisation():
+    obs_space, _ = spaces()
+    act_space = gym.spaces.Box(TABLE_LOW.astype(np.float32), TABLE_HIGH.astype(np.float32))
+    policy = build_policy(Cfg(), obs_space, act_space, torch.Generator().manual_seed(0))
+    assert Cfg().init == "scaled"
+    # A zero output layer: the policy starts at the middle of the bounds whatever it sees.
+    with torch.no_grad():
+        action = policy(random_obs(obs_space, 3)).numpy()
+    np.testing.assert_allclose(action, np.broadcast_to((TABLE_LOW + TABLE_HIGH) / 2, (3, 20)),
+                               rtol=1e-6, atol=1e-7)
+    # He-uniform in the CNN (variance 2 / fan_in), LeCun-uniform in the tanh layers, zero biases.
+    big = policy.encoder.cnns["depth_front"].linear.weight.detach()
+    assert float(big.var()) == pytest.approx(2.0 / 4480, rel=0.02)
+    projection = policy.encoder.projection.weight.detach()
+    assert float(projection.var()) == pytest.approx(1.0 / (128 + 48), rel=0.05)
+    biases = [p for n, p in policy.named_parameters() if n.endswith("bias")]
+    assert all(float(p.detach().abs().sum()) == 0 for p in biases)
+    # The camera features reach z_t at a useful scale: features of random images vary.
+    batch = random_obs(obs_space, 64)
+    with torch.no_grad():
+        scaled = policy.encoder.vision_features(policy.encoder.prepare(batch)).std(0).mean()
+        default = make(init="torch").encoder
+        small = default.vision_features(default.prepare(batch)).std(0).mean()
+    assert float(scaled) > 3 * float(small)
+    with pytest.raises(ConfigError, match="policy.init"):
+        build_policy(Cfg(init="xavier"), obs_space, act_space, torch.Generator())

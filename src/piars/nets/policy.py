@@ -9,6 +9,7 @@ ARS never perturbs them.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -30,6 +31,8 @@ from piars.nets.head import PolicyHead
 
 # Names of the parameter subsets that ARS can search.
 SEARCH_SUBSETS = ("head", "all")
+# Parameter initialisations; see `init_policy_parameters`.
+INIT_SCHEMES = ("scaled", "torch")
 
 
 @dataclass
@@ -43,8 +46,11 @@ class VisualPolicyConfig:
     normalize_observations: bool = True
     clip_observations: float | None = 10.0
     min_std: float = 1e-2
+    init: str = "scaled"
 
     def validate(self) -> None:
+        if self.init not in INIT_SCHEMES:
+            raise ConfigError(f"policy.init: {self.init!r}; allowed: {', '.join(INIT_SCHEMES)}")
         for name in ("latent_dim", "conv_channels", "camera_features"):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f"policy.{name}: must be an integer >= 1, "
@@ -177,8 +183,38 @@ def build_policy(
         head = PolicyHead(config.latent_dim + encoder.proprio_dim, action_space.low,
                           action_space.high, hidden=config.head_hidden)
         policy = VisualPolicy(encoder, head, flat_observation=flat)
-    init_parameters(policy, generator)
+    init_policy_parameters(policy, generator, config.init)
     return policy
+
+
+@torch.no_grad()
+def init_policy_parameters(policy: VisualPolicy, generator: torch.Generator, scheme: str) -> None:
+    """Draw the policy's parameters from ``generator``.
+
+    ``torch``: PyTorch's default, uniform in +-1/sqrt(fan_in) for weights and biases. It
+    shrinks the signal by about sqrt(6) per ReLU layer, so the camera features reach z_t about
+    15x weaker than the normalised proprio, and ARS on the head alone barely sees the images.
+    ``scaled`` (default): He-uniform weights (variance 2/fan_in) for the CNN layers, which
+    feed ReLUs; LeCun-uniform (variance 1/fan_in) for the tanh layers (projection and head);
+    zero biases; and a zero output layer, so the policy starts at the middle of the action
+    bounds (the nominal gait in our environments), as ARS starts linear policies at zero.
+    The paper does not state its initialisation.
+    """
+    if scheme not in INIT_SCHEMES:
+        raise ConfigError(f"policy.init: {scheme!r}; allowed: {', '.join(INIT_SCHEMES)}")
+    if scheme == "torch":
+        init_parameters(policy, generator)
+        return
+    for name, layer in policy.named_modules():
+        if not isinstance(layer, nn.Linear | nn.Conv2d):
+            continue
+        gain = math.sqrt(2.0) if name.startswith("encoder.cnns.") else 1.0
+        layer.weight.uniform_(-gain * math.sqrt(3.0 / layer.weight[0].numel()),
+                              gain * math.sqrt(3.0 / layer.weight[0].numel()),
+                              generator=generator)
+        if layer.bias is not None:
+            layer.bias.zero_()
+    policy.head.mlp[-1].weight.zero_()
 
 
 def make_visual_policy(
