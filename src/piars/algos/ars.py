@@ -1,0 +1,134 @@
+"""Augmented Random Search (Mania, Guy and Recht 2018): ranking, the update step, optimisers.
+
+V1 and V2 use every direction, V1-t and V2-t the top b by max(R+, R-); V2 and V2-t normalise
+observations (that lives in the rollouts, see piars.runtime.normalizer). Every variant divides the
+step by the standard deviation sigma_R of the 2b returns it uses:
+
+    theta <- theta + alpha / (b * sigma_R) * sum_k (R+_k - R-_k) delta_k
+
+alpha is `step_size`; the perturbations are theta +- nu * delta_k with nu = `noise_std`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from piars.errors import ConfigError
+
+VARIANTS = ("V1", "V1-t", "V2", "V2-t")
+
+# Below this the returns are taken as equal and the step is not rescaled (avoids 0/0).
+MIN_RETURN_STD = 1e-8
+
+
+def uses_normalization(variant: str) -> bool:
+    return variant in ("V2", "V2-t")
+
+
+def resolve_top_directions(variant: str, num_directions: int, top: int | None) -> int:
+    """b for a variant: all directions for V1/V2, `top` (default all) for the -t variants."""
+    if variant not in VARIANTS:
+        raise ConfigError(f"ars.variant={variant!r} is unknown (allowed: {', '.join(VARIANTS)})")
+    if top is None:
+        return num_directions
+    if top < 1 or top > num_directions:
+        raise ConfigError(
+            f"ars.top_directions={top} must be between 1 and ars.num_directions={num_directions}")
+    if not variant.endswith("-t") and top != num_directions:
+        raise ConfigError(
+            f"ars.top_directions={top} needs a top-b variant (allowed with it: V1-t, V2-t), "
+            f"or top_directions={num_directions} for {variant}")
+    return top
+
+
+def select_top(returns_pos: np.ndarray, returns_neg: np.ndarray, top: int) -> np.ndarray:
+    """Indices of the `top` directions with the largest max(R+, R-), best first.
+
+    A stable sort keeps ties in direction order, so the choice is deterministic.
+    """
+    score = np.maximum(returns_pos, returns_neg)
+    return np.argsort(-score, kind="stable")[:top]
+
+
+@dataclass(frozen=True)
+class StepWeights:
+    """The weight of each chosen direction in the update, and what went into it."""
+
+    indices: np.ndarray   # chosen directions, best first
+    weights: np.ndarray   # (R+ - R-) / (b * sigma_R) for each chosen direction
+    return_std: float     # sigma_R of the 2b returns used
+
+
+def step_weights(returns_pos: np.ndarray, returns_neg: np.ndarray, top: int) -> StepWeights:
+    returns_pos = np.asarray(returns_pos, np.float64)
+    returns_neg = np.asarray(returns_neg, np.float64)
+    idx = select_top(returns_pos, returns_neg, top)
+    used = np.concatenate([returns_pos[idx], returns_neg[idx]])
+    sigma = float(np.std(used))
+    scale = 1.0 / (top * (sigma if sigma > MIN_RETURN_STD else 1.0))
+    return StepWeights(idx, (returns_pos[idx] - returns_neg[idx]) * scale, sigma)
+
+
+class Optimizer:
+    """Gradient ascent on the flat parameters; `step` returns the new parameters."""
+
+    def step(self, theta: np.ndarray, grad: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        del state
+
+
+class SGD(Optimizer):
+    """theta + alpha * g: the plain step of Mania et al."""
+
+    def __init__(self, step_size: float) -> None:
+        self.step_size = step_size
+
+    def step(self, theta: np.ndarray, grad: np.ndarray) -> np.ndarray:
+        return theta + self.step_size * grad
+
+
+class Adam(Optimizer):
+    """Adam ascent (Kingma and Ba) in float64, an option of Algorithm 1 of PI-ARS."""
+
+    def __init__(self, step_size: float, beta1: float = 0.9, beta2: float = 0.999,
+                 eps: float = 1e-8) -> None:
+        self.step_size, self.beta1, self.beta2, self.eps = step_size, beta1, beta2, eps
+        self.t = 0
+        self.m: np.ndarray | None = None
+        self.v: np.ndarray | None = None
+
+    def step(self, theta: np.ndarray, grad: np.ndarray) -> np.ndarray:
+        if self.m is None or self.v is None:
+            self.m, self.v = np.zeros_like(grad), np.zeros_like(grad)
+        self.t += 1
+        self.m = self.beta1 * self.m + (1 - self.beta1) * grad
+        self.v = self.beta2 * self.v + (1 - self.beta2) * grad**2
+        m_hat = self.m / (1 - self.beta1**self.t)
+        v_hat = self.v / (1 - self.beta2**self.t)
+        return theta + self.step_size * m_hat / (np.sqrt(v_hat) + self.eps)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"t": self.t, "m": self.m, "v": self.v}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.t, self.m, self.v = int(state["t"]), state["m"], state["v"]
+
+
+OPTIMIZERS = ("sgd", "adam")
+
+
+def make_optimizer(name: str, step_size: float, beta1: float = 0.9, beta2: float = 0.999,
+                   eps: float = 1e-8) -> Optimizer:
+    if name == "sgd":
+        return SGD(step_size)
+    if name == "adam":
+        return Adam(step_size, beta1, beta2, eps)
+    raise ConfigError(f"ars.optimizer={name!r} is unknown (allowed: {', '.join(OPTIMIZERS)})")

@@ -1,0 +1,205 @@
+"""The ``piars`` command: argparse subcommands, each registered by its own module.
+
+To add a subcommand, write ``register(subparsers)`` in your module (it adds a parser and sets
+``func=<callable(args) -> int>``) and append "module:register" to `SUBCOMMANDS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from piars.errors import ConfigError
+
+SUBCOMMANDS: list[str] = [
+    "piars.cli:register_train",
+    "piars.cli:register_demo",
+    "piars.experiment.evaluate:register",
+    "piars.experiment.render:register",
+    "piars.experiment.export:register",
+    "piars.experiment.sweep:register_sweep",
+    "piars.experiment.compare:register_plot",
+]
+
+# Fields that may change when a run is resumed: budgets and where it runs, nothing that
+# changes what an iteration computes.
+RESUMABLE_PREFIXES = ("train.", "backend.")
+
+DEMO_RUN_DIR = Path("runs/demo")
+
+
+def _add_backend_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--backend", choices=("serial", "pool", "ray"),
+                   help="where rollouts run (backend.name)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="rollout processes (backend.workers; default: the CPU count)")
+    p.add_argument("--ray-address", metavar="ADDR",
+                   help="join this Ray cluster instead of starting Ray locally")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _flag_overrides(args: argparse.Namespace) -> list[str]:
+    out = []
+    if args.backend is not None:
+        out.append(f"backend.name={args.backend}")
+    if args.workers is not None:
+        out.append(f"backend.workers={args.workers}")
+    if args.ray_address is not None:
+        out.append(f"backend.ray_address={args.ray_address}")
+    if args.no_progress:
+        out.append("train.progress=false")
+    return out
+
+
+def register_train(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "train", help="train a policy (ARS today)",
+        description="Train from a preset or YAML file plus key=value overrides "
+                    "(e.g. ars.num_directions=16), or resume a run folder.")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--preset", metavar="NAME", help="a config in piars/configs (e.g. demo)")
+    src.add_argument("--config", metavar="FILE", help="a YAML config file")
+    src.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="dotted config overrides")
+    p.add_argument("--run-dir", metavar="DIR",
+                   help="run folder (default: runs/<preset>-<time>); must be new or empty")
+    _add_backend_flags(p)
+    p.set_defaults(func=cmd_train)
+
+
+def register_demo(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "demo", help="a few minutes of ARS on HalfCheetah-v5, written to runs/demo/",
+        description="Train ARS V2-t on HalfCheetah-v5 for about 3 minutes; the run folder is "
+                    "runs/demo/ (an older one is renamed, not deleted).")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="dotted config overrides")
+    _add_backend_flags(p)
+    p.set_defaults(func=cmd_demo)
+
+
+def _check_new_run_dir(run_dir: Path) -> None:
+    if run_dir.exists() and (not run_dir.is_dir() or any(run_dir.iterdir())):
+        raise ConfigError(f"--run-dir {str(run_dir)!r} already exists and is not empty "
+                          f"(allowed: a new or empty folder, or --resume {str(run_dir)!r})")
+
+
+def _default_run_dir(name: str) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    path = Path("runs") / f"{name}-{stamp}"
+    n = 1
+    while path.exists():
+        n += 1
+        path = Path("runs") / f"{name}-{stamp}-{n}"
+    return path
+
+
+def _run(cfg, run_dir: Path, resume: bool) -> int:
+    from piars.algos.registry import trainer_class
+
+    trainer = trainer_class(cfg.algo)(cfg, run_dir)
+    with trainer:
+        if resume:
+            start = trainer.resume()
+            print(f"resuming {run_dir} from iteration {start}", file=sys.stderr)
+        try:
+            summary = trainer.train(resumed=resume)
+        except KeyboardInterrupt:
+            print(f"interrupted at iteration {trainer.iteration}; resume with: "
+                  f"piars train --resume {run_dir}", file=sys.stderr)
+            return 130
+    target = ("" if summary.reached_target_at_episodes is None
+              else f" target reached at {summary.reached_target_at_episodes} episodes;")
+    print(f"run folder: {run_dir}; {summary.iterations} iterations, {summary.episodes} episodes, "
+          f"{summary.env_steps} env steps, {summary.wall_s:.0f} s; last eval return "
+          f"{summary.last_eval_return:.1f};{target} stopped by {summary.stopped_by}")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from piars.config import load_config, parse_config, read_yaml, validate
+
+    overrides = list(args.overrides) + _flag_overrides(args)
+    if args.resume is not None:
+        if args.run_dir is not None:
+            raise ConfigError("--run-dir cannot be combined with --resume (the run folder "
+                              "is RUN_DIR)")
+        run_dir = Path(args.resume)
+        config_path = run_dir / "config.yaml"
+        if not config_path.is_file():
+            raise ConfigError(f"--resume {str(run_dir)!r}: no run folder there "
+                              f"({str(config_path)!r} is missing)")
+        from piars.config import apply_overrides
+
+        for text in overrides:
+            key = text.partition("=")[0]
+            if not key.startswith(RESUMABLE_PREFIXES):
+                raise ConfigError(f"override {key!r} cannot change on --resume (allowed: "
+                                  + ", ".join(p + "*" for p in RESUMABLE_PREFIXES) + ")")
+        cfg = parse_config(apply_overrides(read_yaml(config_path), overrides))
+        validate(cfg)
+        return _run(cfg, run_dir, resume=True)
+
+    cfg = load_config(args.preset, args.config, overrides)
+    if args.run_dir is not None:
+        run_dir = Path(args.run_dir)
+        _check_new_run_dir(run_dir)
+    else:
+        name = args.preset or (Path(args.config).stem if args.config else cfg.env.id)
+        run_dir = _default_run_dir(name.replace("/", "_"))
+    return _run(cfg, run_dir, resume=False)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from piars.config import load_config
+
+    cfg = load_config("demo", None, list(args.overrides) + _flag_overrides(args))
+    run_dir = DEMO_RUN_DIR
+    if run_dir.exists():
+        # keep the previous demo: rename it after its last change
+        stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(run_dir.stat().st_mtime))
+        old = run_dir.with_name(f"demo-{stamp}")
+        n = 1
+        while old.exists():
+            n += 1
+            old = run_dir.with_name(f"demo-{stamp}-{n}")
+        run_dir.rename(old)
+        print(f"previous demo moved to {old}", file=sys.stderr)
+    return _run(cfg, run_dir, resume=False)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="piars", description="PI-ARS: vision-based quadruped locomotion learning.")
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for path in SUBCOMMANDS:
+        module, _, attr = path.partition(":")
+        getattr(importlib.import_module(module), attr)(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    # overrides may come after options (argparse stops filling a positional list at an option)
+    args, rest = parser.parse_known_args(argv)
+    for item in rest:
+        if "=" in item and not item.startswith("-") and hasattr(args, "overrides"):
+            args.overrides.append(item)
+        else:
+            parser.error(f"unrecognized argument: {item}")
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"piars: error: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("piars: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

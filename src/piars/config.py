@@ -1,0 +1,359 @@
+"""Typed run configuration: dataclasses, YAML presets and ``key=value`` overrides.
+
+A config is built from defaults, then a preset or YAML file, then overrides with dotted paths
+(``ars.num_directions=16``, ``env.kwargs.reset_noise_scale=0.05``). Every bad value raises
+`ConfigError` with one line naming the field and what it accepts. Algorithms may register extra
+sections (PI-ARS: ``pi``) through `piars.algos.registry`; they live in `Config.extra`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from piars.errors import ConfigError
+
+
+@dataclass
+class EnvConfig:
+    id: str = "HalfCheetah-v5"
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    max_episode_steps: int = 1000      # the rollout horizon H
+
+
+@dataclass
+class PolicyConfig:
+    name: str = "linear"
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    searched: list[str] | None = None  # parameter-name prefixes ARS perturbs; None: all
+
+
+@dataclass
+class ARSConfig:
+    variant: Literal["V1", "V1-t", "V2", "V2-t"] = "V2-t"
+    num_directions: int = 32           # N: antithetic pairs per iteration (2N episodes)
+    top_directions: int | None = None  # b: directions used in the step; None: all N
+    step_size: float = 0.02            # alpha (the paper's "delta" in PI-ARS Sec. III-C)
+    noise_std: float = 0.03            # nu (PI-ARS: sigma in Sec. III-C, delta in Algorithm 1)
+    reward_shift: float = 0.0          # subtracted from every training reward (survival bonus)
+    optimizer: Literal["sgd", "adam"] = "sgd"
+    adam_beta1: float = 0.9
+    adam_beta2: float = 0.999
+    adam_eps: float = 1e-8
+    noise_table_size: int = 10_000_000  # float32 entries; must be >= the searched parameters
+    obs_clip: float | None = None      # clip normalised observations to +-obs_clip (V2)
+    record_fraction: float = 0.0       # share of training rollouts returned as trajectories
+
+
+@dataclass
+class EvalConfig:
+    every: int = 10                    # evaluate the unperturbed policy every k iterations
+    episodes: int = 10
+
+
+@dataclass
+class BackendConfig:
+    name: Literal["serial", "pool", "ray"] = "pool"
+    workers: int | None = None         # None: the CPU count
+    ray_address: str | None = None     # None: start Ray on this machine
+
+
+@dataclass
+class TrainConfig:
+    max_iterations: int | None = 1000
+    max_episodes: int | None = None    # training episodes (2N per iteration); eval not counted
+    max_wall_s: float | None = None
+    target_eval_return: float | None = None  # stop at the first evaluation reaching it
+    checkpoint_every: int = 10
+    keep_checkpoints: int = 3
+    progress: bool = True
+
+
+@dataclass
+class Config:
+    algo: str = "ars"
+    seed: int = 0
+    env: EnvConfig = field(default_factory=EnvConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    ars: ARSConfig = field(default_factory=ARSConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    backend: BackendConfig = field(default_factory=BackendConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    extra: dict[str, Any] = field(default_factory=dict)  # sections registered by algorithms
+
+    def section(self, name: str) -> Any:
+        return self.extra[name]
+
+
+# ---------------------------------------------------------------- parsing
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        names = " or ".join(_type_name(a) for a in args)
+        return f"{names} or null" if len(args) < len(typing.get_args(tp)) else names
+    if origin is list:
+        return f"a list of {_type_name(typing.get_args(tp)[0])}"
+    if origin is dict:
+        return "a mapping"
+    if tp is Any:
+        return "any value"
+    return {int: "an integer", float: "a number", str: "a string", bool: "true or false"}.get(
+        tp, getattr(tp, "__name__", str(tp)))
+
+
+def _convert(value: Any, tp: Any, path: str) -> Any:
+    origin = typing.get_origin(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _convert(value, arg, path)
+            except ConfigError:
+                continue
+        raise _type_error(path, value, tp)
+    if origin is Literal:
+        if value in typing.get_args(tp):
+            return value
+        raise _type_error(path, value, tp)
+    if origin is list:
+        if not isinstance(value, list | tuple):
+            raise _type_error(path, value, tp)
+        (item,) = typing.get_args(tp)
+        return [_convert(v, item, f"{path}[{i}]") for i, v in enumerate(value)]
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise _type_error(path, value, tp)
+        return dict(value)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise _type_error(path, value, tp)
+        return from_dict(tp, value, path)
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+    elif tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if isinstance(value, float) and value.is_integer():  # 1e6 written for a count
+            return int(value)
+    elif tp is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        if isinstance(value, str):  # YAML 1.1 reads "1e-3" as a string
+            try:
+                return float(value)
+            except ValueError:
+                pass
+    elif tp is str:
+        if isinstance(value, str):
+            return value
+    raise _type_error(path, value, tp)
+
+
+def _type_error(path: str, value: Any, tp: Any) -> ConfigError:
+    return ConfigError(f"{path}={value!r} has the wrong type (allowed: {_type_name(tp)})")
+
+
+def from_dict(cls: type, data: dict[str, Any], path: str = "") -> Any:
+    """Build dataclass `cls` from `data`, rejecting unknown keys and wrong types."""
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    values = {}
+    for key, value in data.items():
+        dotted = f"{path}.{key}" if path else str(key)
+        if key not in hints:
+            allowed = ", ".join(n for n in names if n != "extra")
+            raise ConfigError(f"unknown config key {dotted!r} (allowed: {allowed})")
+        values[key] = _convert(value, hints[key], dotted)
+    return cls(**values)
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    out = dataclasses.asdict(cfg)
+    extra = out.pop("extra", {}) or {}
+    out.update(extra)
+    return out
+
+
+def parse_config(data: dict[str, Any]) -> Config:
+    """A `Config` from a plain mapping; sections not in `Config` must be registered by `algo`."""
+    from piars.algos.registry import algorithm_sections
+
+    if not isinstance(data, dict):
+        raise ConfigError("config must be a mapping of sections (allowed keys: "
+                          + ", ".join(f.name for f in dataclasses.fields(Config)
+                                      if f.name != "extra") + ")")
+    data = dict(data)
+    algo = data.get("algo", Config.algo)
+    sections = algorithm_sections(algo) if isinstance(algo, str) else {}
+    extra = {}
+    for name, section_cls in sections.items():
+        extra[name] = from_dict(section_cls, data.pop(name, None) or {}, name)
+    data.pop("extra", None)
+    cfg = from_dict(Config, data)
+    cfg.extra = extra
+    return cfg
+
+
+def set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
+    keys = dotted.split(".")
+    node = data
+    for i, key in enumerate(keys[:-1]):
+        child = node.get(key)
+        if child is None:
+            child = node[key] = {}
+        if not isinstance(child, dict):
+            raise ConfigError(f"override {dotted!r}: {'.'.join(keys[:i + 1])} is not a section")
+        node = child
+    node[keys[-1]] = value
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    key, sep, raw = text.partition("=")
+    if not sep or not key or any(not part for part in key.split(".")):
+        raise ConfigError(f"override {text!r} must look like section.key=value "
+                          "(e.g. ars.num_directions=16)")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError:
+        value = raw
+    return key, value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    for text in overrides:
+        key, value = parse_override(text)
+        set_dotted(data, key, value)
+    return data
+
+
+def available_presets() -> list[str]:
+    root = resources.files("piars") / "configs"
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
+
+
+def read_yaml(path: Path | str) -> dict[str, Any]:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"config file {str(path)!r} does not exist") from None
+    except OSError as exc:
+        raise ConfigError(f"config file {str(path)!r} cannot be read: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"config file {str(path)!r} is not valid YAML{where}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {str(path)!r} must hold a mapping of sections")
+    return data
+
+
+def preset_data(name: str) -> dict[str, Any]:
+    presets = available_presets()
+    if name not in presets:
+        raise ConfigError(f"--preset {name!r} is unknown (allowed: {', '.join(presets)})")
+    with resources.as_file(resources.files("piars") / "configs" / f"{name}.yaml") as path:
+        return read_yaml(path)
+
+
+def load_config(preset: str | None = None, config_file: str | Path | None = None,
+                overrides: list[str] | None = None, validate_env: bool = True) -> Config:
+    """Defaults <- preset or file <- overrides, parsed and validated."""
+    if preset is not None and config_file is not None:
+        raise ConfigError("give either --preset or --config, not both")
+    data: dict[str, Any] = {}
+    if preset is not None:
+        data = preset_data(preset)
+    elif config_file is not None:
+        data = read_yaml(config_file)
+    data = apply_overrides(data, list(overrides or []))
+    cfg = parse_config(data)
+    validate(cfg, check_env=validate_env)
+    return cfg
+
+
+def validate(cfg: Config, check_env: bool = True) -> None:
+    """Checks across fields and against the outside world (the environment registry)."""
+    from piars.algos.ars import resolve_top_directions
+    from piars.algos.registry import ALGORITHMS
+
+    if cfg.algo not in ALGORITHMS:
+        raise ConfigError(f"algo={cfg.algo!r} is unknown (allowed: {', '.join(ALGORITHMS)})")
+    a = cfg.ars
+    if a.num_directions < 1:
+        raise ConfigError(f"ars.num_directions={a.num_directions} must be a positive integer")
+    resolve_top_directions(a.variant, a.num_directions, a.top_directions)
+    _positive("ars.step_size", a.step_size)
+    _positive("ars.noise_std", a.noise_std)
+    _positive("ars.noise_table_size", a.noise_table_size)
+    if a.obs_clip is not None:
+        _positive("ars.obs_clip", a.obs_clip)
+    if not 0.0 <= a.record_fraction <= 1.0:
+        raise ConfigError(f"ars.record_fraction={a.record_fraction} must be in [0, 1]")
+    for name in ("adam_beta1", "adam_beta2"):
+        beta = getattr(a, name)
+        if not 0.0 <= beta < 1.0:
+            raise ConfigError(f"ars.{name}={beta} must be in [0, 1)")
+    _positive("ars.adam_eps", a.adam_eps)
+    _positive("env.max_episode_steps", cfg.env.max_episode_steps)
+    _positive("eval.every", cfg.eval.every)
+    if cfg.eval.episodes < 0:
+        raise ConfigError(f"eval.episodes={cfg.eval.episodes} must be 0 or more")
+    if cfg.backend.workers is not None:
+        _positive("backend.workers", cfg.backend.workers)
+    t = cfg.train
+    for name in ("max_iterations", "max_episodes", "max_wall_s"):
+        if getattr(t, name) is not None:
+            _positive(f"train.{name}", getattr(t, name))
+    _positive("train.checkpoint_every", t.checkpoint_every)
+    _positive("train.keep_checkpoints", t.keep_checkpoints)
+    from piars.runtime.policies import POLICIES
+
+    if cfg.policy.name not in POLICIES:
+        raise ConfigError(f"policy.name={cfg.policy.name!r} is unknown "
+                          f"(allowed: {', '.join(POLICIES)})")
+    if check_env:
+        check_env_id(cfg.env.id)
+
+
+def _positive(name: str, value: float) -> None:
+    if value <= 0:
+        raise ConfigError(f"{name}={value} must be positive")
+
+
+def check_env_id(env_id: str) -> None:
+    import gymnasium as gym
+
+    import piars  # noqa: F401  (registers the piars ids)
+
+    if env_id not in gym.registry:
+        mujoco = sorted(k for k in gym.registry if k.endswith("-v5"))[:6]
+        ours = sorted(k for k in gym.registry if k.startswith("piars/"))
+        raise ConfigError(f"env.id={env_id!r} is not a registered Gymnasium environment "
+                          f"(allowed: e.g. {', '.join(ours + mujoco)}, ...)")
+
+
+def dump_config(cfg: Config) -> str:
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False)

@@ -1,0 +1,146 @@
+"""`piars plot`: mean and standard error of the evaluation return across trials.
+
+Each run folder contributes its evaluation curve (``eval_return_mean`` of the unperturbed
+policy against training episodes, from ``metrics.csv``). Runs are grouped by algorithm (the
+``algo`` of their ``config.yaml``; ``--group-by`` picks another field). Within a group every
+curve is read as a step function (the latest evaluation at or before each point) on a common
+grid of training episodes that stops where the shortest run of the group stops, so each point
+averages every trial. The figure shows the mean and +-1 standard error (sample standard
+deviation / sqrt(n)) per group, an optional reference line (the scripted oracle), and is
+written as PNG and SVG; the numbers behind it go to a JSON file beside them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from piars.errors import ConfigError
+
+GRID_POINTS = 200
+
+
+@dataclass
+class RunCurve:
+    run_dir: Path
+    group: str
+    episodes: np.ndarray  # training episodes at each evaluation
+    returns: np.ndarray   # mean evaluation return there
+
+
+def _config_field(config: dict, dotted: str) -> str:
+    value: object = config
+    for part in dotted.split("."):
+        if not isinstance(value, dict) or part not in value:
+            raise ConfigError(f"--group-by {dotted!r} is not a field of the run configs "
+                              "(allowed: a dotted config path such as algo or env.id)")
+        value = value[part]
+    return str(value)
+
+
+def read_run_curve(run_dir: Path, group_by: str = "algo") -> RunCurve:
+    import yaml
+
+    from piars.experiment.logger import read_metrics
+
+    config_path = run_dir / "config.yaml"
+    metrics_path = run_dir / "metrics.csv"
+    if not config_path.is_file() or not metrics_path.is_file():
+        raise ConfigError(f"RUN_DIR {str(run_dir)!r} is not a run folder (it needs config.yaml "
+                          "and metrics.csv)")
+    group = _config_field(yaml.safe_load(config_path.read_text()) or {}, group_by)
+    rows = [r for r in read_metrics(metrics_path)
+            if math.isfinite(r.get("eval_return_mean", math.nan))]
+    if not rows:
+        raise ConfigError(f"RUN_DIR {str(run_dir)!r} has no evaluation rows yet "
+                          "(eval_return_mean is empty)")
+    return RunCurve(run_dir, group, np.array([r["episodes"] for r in rows], dtype=float),
+                    np.array([r["eval_return_mean"] for r in rows], dtype=float))
+
+
+def aggregate(curves: list[RunCurve]) -> dict[str, dict[str, list[float] | int]]:
+    """Per group: grid of episodes, mean, standard error and the number of runs."""
+    groups: dict[str, list[RunCurve]] = {}
+    for curve in curves:
+        groups.setdefault(curve.group, []).append(curve)
+    out = {}
+    for name, members in sorted(groups.items()):
+        start = max(float(c.episodes[0]) for c in members)
+        stop = min(float(c.episodes[-1]) for c in members)
+        grid = np.linspace(start, stop, GRID_POINTS) if stop > start else np.array([stop])
+        # latest evaluation at or before each grid point
+        values = np.stack([c.returns[np.searchsorted(c.episodes, grid, side="right") - 1]
+                           for c in members])
+        n = len(members)
+        mean = values.mean(axis=0)
+        se = values.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.zeros_like(mean)
+        out[name] = {"episodes": grid.tolist(), "mean": mean.tolist(), "stderr": se.tolist(),
+                     "runs": n, "final_mean": float(mean[-1]), "final_stderr": float(se[-1]),
+                     "run_dirs": [str(c.run_dir) for c in members]}
+    return out
+
+
+def plot_comparison(summary: dict, out_path: Path, title: str | None = None,
+                    reference: float | None = None, reference_label: str = "oracle") -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=120)
+    for name, g in summary.items():
+        x, m, s = (np.asarray(g[k]) for k in ("episodes", "mean", "stderr"))
+        (line,) = ax.plot(x, m, lw=1.6, label=f"{name} (n={g['runs']})")
+        ax.fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.2)
+    if reference is not None:
+        ax.axhline(reference, color="k", ls="--", lw=1.0, label=reference_label)
+    ax.set_xlabel("training episodes")
+    ax.set_ylabel("evaluation return (mean +- s.e.)")
+    if title:
+        ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best")
+    fig.tight_layout()
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    written = []
+    for suffix in (".png", ".svg"):
+        path = out_path.with_suffix(suffix)
+        fig.savefig(path)
+        written.append(path)
+    plt.close(fig)
+    return written
+
+
+def register_plot(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "plot", help="mean and standard error of the evaluation return across run folders",
+        description="One curve per algorithm (or --group-by field); PNG, SVG and JSON.")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--out", default="comparison.png", help="output path (.png; .svg and .json "
+                   "are written beside it)")
+    p.add_argument("--group-by", default="algo", help="config field that names a curve")
+    p.add_argument("--title", default=None)
+    p.add_argument("--reference", type=float, default=None,
+                   help="a horizontal reference line, e.g. the oracle's mean return")
+    p.add_argument("--reference-label", default="oracle")
+    p.set_defaults(func=cmd_plot)
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    curves = [read_run_curve(Path(d), args.group_by) for d in args.run_dirs]
+    summary = aggregate(curves)
+    written = plot_comparison(summary, Path(args.out), args.title, args.reference,
+                              args.reference_label)
+    json_path = Path(args.out).with_suffix(".json")
+    json_path.write_text(json.dumps(summary, indent=1) + "\n")
+    for name, g in summary.items():
+        print(f"{name}: n={g['runs']} final mean {g['final_mean']:.4g} +- "
+              f"{g['final_stderr']:.2g} (s.e.) at {g['episodes'][-1]:.0f} episodes")
+    print("wrote " + ", ".join(str(p) for p in [*written, json_path]))
+    return 0

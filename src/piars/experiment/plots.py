@@ -1,0 +1,44 @@
+"""The learning-curve PNG of a run."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from piars.experiment.logger import read_metrics
+
+
+def plot_learning_curve(metrics_csv: Path, out_png: Path, title: str | None = None) -> bool:
+    """Returns against training episodes; False when there is nothing to plot yet."""
+    rows = read_metrics(metrics_csv)
+    if not rows:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    episodes = [r.get("episodes", math.nan) for r in rows]
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=110)
+    mean = [r.get("return_mean", math.nan) for r in rows]
+    std = [r.get("return_std", math.nan) for r in rows]
+    ax.plot(episodes, mean, color="tab:blue", lw=1.2, label="perturbed policies (mean)")
+    ax.fill_between(episodes, [m - s for m, s in zip(mean, std, strict=True)],
+                    [m + s for m, s in zip(mean, std, strict=True)], color="tab:blue", alpha=0.15)
+    evals = [(e, r["eval_return_mean"]) for e, r in zip(episodes, rows, strict=True)
+             if math.isfinite(r.get("eval_return_mean", math.nan))]
+    if evals:
+        ax.plot([e for e, _ in evals], [v for _, v in evals], "o-", color="tab:red", ms=3,
+                lw=1.5, label="unperturbed policy (evaluation)")
+    ax.set_xlabel("training episodes")
+    ax.set_ylabel("return")
+    if title:
+        ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best")
+    fig.tight_layout()
+    tmp = Path(out_png).with_name(f".{Path(out_png).name}.tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(out_png)
+    return True

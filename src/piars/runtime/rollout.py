@@ -1,0 +1,170 @@
+"""One rollout worker: an environment, a policy and the noise table, built once per process.
+
+The learner sends a `Broadcast` once per iteration (the full policy state, the searched flat
+parameters theta, the frozen normaliser) and then `RolloutSpec`s, each naming a direction by its
+noise offset and sign plus the environment seed. A rollout depends on nothing else, so any worker
+may run any spec and the results are the same.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from piars.runtime.noise import STREAM_INIT, derive_seed, shared_noise_table
+from piars.runtime.normalizer import Moments, MomentsCollector, NormalizerSnapshot
+from piars.runtime.policies import (
+    FlatParameters,
+    actor_for,
+    load_policy_state,
+    make_policy,
+)
+from piars.runtime.threads import limit_threads
+
+Observation = np.ndarray | Mapping[str, np.ndarray]
+
+
+@dataclass(frozen=True)
+class WorkerSpec:
+    """Everything a worker needs to build its environment and policy (sent once)."""
+
+    env_id: str
+    env_kwargs: dict[str, Any]
+    max_episode_steps: int
+    policy_name: str
+    policy_kwargs: dict[str, Any]
+    searched: tuple[str, ...] | None
+    noise_table_size: int
+    noise_seed: int
+    run_seed: int
+
+
+@dataclass(frozen=True)
+class Broadcast:
+    """Per-iteration state, shipped once per worker per iteration."""
+
+    key: int                                  # unique per broadcast, for worker-side caching
+    policy_state: dict[str, np.ndarray]       # full state: the parts ARS does not search too
+    theta: np.ndarray                         # searched parameters, float64
+    noise_std: float
+    reward_shift: float = 0.0
+    normalizer: NormalizerSnapshot | None = None
+
+
+@dataclass(frozen=True)
+class RolloutSpec:
+    index: int            # direction index (training) or episode index (evaluation)
+    sign: int             # +1 / -1 perturbation, 0 for the unperturbed policy
+    noise_offset: int     # offset of the direction in the noise table, -1 when sign is 0
+    env_seed: int
+    train: bool = True    # training rollouts shift rewards and collect normaliser statistics
+    record: bool = False  # return the whole trajectory
+
+
+@dataclass
+class Trajectory:
+    """A recorded episode: raw (unnormalised) observations, T+1 of them, and T transitions."""
+
+    observations: np.ndarray | dict[str, np.ndarray]
+    actions: np.ndarray
+    rewards: np.ndarray        # unshifted environment rewards
+    terminated: np.ndarray     # bool per step
+    truncated: bool            # whether the episode ended on the time limit
+
+
+@dataclass
+class RolloutResult:
+    spec: RolloutSpec
+    ret: float                 # sum of rewards minus reward_shift per step (training returns)
+    raw_return: float          # sum of environment rewards
+    steps: int
+    obs_moments: dict[str, Moments] | None = None
+    trajectory: Trajectory | None = field(default=None, repr=False)
+
+
+def make_env(env_id: str, kwargs: Mapping[str, Any], max_episode_steps: int) -> gym.Env:
+    import piars  # noqa: F401  (registers the piars environment ids in this process)
+
+    return gym.make(env_id, max_episode_steps=max_episode_steps, **dict(kwargs))
+
+
+def _stack(observations: Sequence[Observation]) -> np.ndarray | dict[str, np.ndarray]:
+    if isinstance(observations[0], Mapping):
+        return {k: np.stack([o[k] for o in observations]) for k in observations[0]}
+    return np.stack(observations)
+
+
+class RolloutWorker:
+    """Runs rollouts for the learner; one per process (or the learner itself when serial)."""
+
+    def __init__(self, spec: WorkerSpec) -> None:
+        limit_threads()
+        self.spec = spec
+        self.env = make_env(spec.env_id, spec.env_kwargs, spec.max_episode_steps)
+        generator = torch.Generator().manual_seed(derive_seed(spec.run_seed, STREAM_INIT))
+        self.policy = make_policy(spec.policy_name, spec.policy_kwargs,
+                                  self.env.observation_space, self.env.action_space, generator)
+        self.flat = FlatParameters(self.policy, spec.searched)
+        self.noise = shared_noise_table(spec.noise_table_size, spec.noise_seed)
+        self.noise.check_dim(self.flat.size)
+        self.act = actor_for(self.policy)
+        self.broadcast: Broadcast | None = None
+
+    def set_broadcast(self, broadcast: Broadcast) -> None:
+        load_policy_state(self.policy, broadcast.policy_state)
+        self.broadcast = broadcast
+
+    def run(self, specs: Sequence[RolloutSpec]) -> list[RolloutResult]:
+        return [self.rollout(s) for s in specs]
+
+    def rollout(self, spec: RolloutSpec) -> RolloutResult:
+        b = self.broadcast
+        if b is None:
+            raise RuntimeError("rollout before the first broadcast")
+        if spec.sign == 0:
+            theta = b.theta
+        else:
+            direction = self.noise.get(spec.noise_offset, self.flat.size).astype(np.float64)
+            theta = b.theta + (spec.sign * b.noise_std) * direction
+        self.flat.set(theta)
+        normalize = b.normalizer
+        collector = MomentsCollector() if spec.train and normalize is not None else None
+        shift = b.reward_shift if spec.train else 0.0
+
+        obs, _ = self.env.reset(seed=spec.env_seed)
+        observations, actions, rewards, terminals = [obs], [], [], []
+        total = raw = 0.0
+        steps = 0
+        truncated = False
+        while True:
+            if collector is not None:
+                collector.add(obs)
+            action = self.act(normalize(obs) if normalize is not None else obs)
+            obs, reward, terminated, truncated, _ = self.env.step(action)
+            reward = float(reward)
+            raw += reward
+            total += reward - shift
+            steps += 1
+            if spec.record:
+                observations.append(obs)
+                actions.append(np.asarray(action))
+                rewards.append(reward)
+                terminals.append(bool(terminated))
+            if terminated or truncated:
+                break
+
+        trajectory = None
+        if spec.record:
+            trajectory = Trajectory(_stack(observations), np.stack(actions),
+                                    np.asarray(rewards, np.float64),
+                                    np.asarray(terminals, bool), bool(truncated))
+        return RolloutResult(spec, total, raw, steps,
+                             collector.moments() if collector is not None else None, trajectory)
+
+    def close(self) -> None:
+        self.env.close()

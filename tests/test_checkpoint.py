@@ -1,0 +1,83 @@
+"""Atomic checkpoints, keeping the last k, corrupt files, and resume to identical parameters."""
+
+import numpy as np
+import pytest
+
+from piars.algos.ars_trainer import ARSTrainer
+from piars.config import load_config
+from piars.errors import CheckpointError
+from piars.experiment.checkpoint import (
+    atomic_write_text,
+    latest_checkpoint,
+    list_checkpoints,
+    load_checkpoint,
+    save_checkpoint,
+)
+from piars.experiment.logger import read_metrics
+
+
+def test_atomic_write_leaves_no_temporary_files(tmp_path):
+    target = tmp_path / "a.txt"
+    atomic_write_text(target, "one")
+    atomic_write_text(target, "two")
+    assert target.read_text() == "two"
+    assert [p.name for p in tmp_path.iterdir()] == ["a.txt"]
+
+
+def test_only_the_last_checkpoints_are_kept(tmp_path):
+    for it in range(1, 6):
+        save_checkpoint(tmp_path, it, {"x": it}, "ars", keep=2)
+    assert [it for it, _ in list_checkpoints(tmp_path)] == [4, 5]
+    payload = load_checkpoint(list_checkpoints(tmp_path)[-1][1], "ars")
+    assert payload["iteration"] == 5 and payload["state"] == {"x": 5}
+
+
+def test_missing_corrupt_and_foreign_checkpoints_are_one_line_errors(tmp_path):
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        latest_checkpoint(tmp_path)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_checkpoint(tmp_path / "nope.pt")
+    bad = tmp_path / "ckpt_00000001.pt"
+    bad.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(CheckpointError, match="corrupt") as info:
+        load_checkpoint(bad)
+    assert "\n" not in str(info.value)
+    path = save_checkpoint(tmp_path, 2, {}, "sac")
+    with pytest.raises(CheckpointError, match="algo='sac'"):
+        load_checkpoint(path, "ars")
+
+
+def _config(iterations):
+    return load_config("halfcheetah_v2t", overrides=[
+        "env.max_episode_steps=20", "ars.num_directions=4", "ars.top_directions=2",
+        "ars.optimizer=adam", "eval.episodes=1", "eval.every=2", "ars.noise_table_size=20000",
+        "backend.name=serial", "train.progress=false", "train.checkpoint_every=2",
+        f"train.max_iterations={iterations}"])
+
+
+class Interrupted(ARSTrainer):
+    def training_specs(self, iteration):
+        if iteration == 4:
+            raise KeyboardInterrupt
+        return super().training_specs(iteration)
+
+
+def test_interrupted_and_resumed_run_ends_with_the_same_parameters(tmp_path):
+    with ARSTrainer(_config(5), tmp_path / "straight") as straight:
+        straight.train()
+
+    with Interrupted(_config(5), tmp_path / "split") as first, \
+            pytest.raises(KeyboardInterrupt):
+        first.train()  # Ctrl-C during the rollouts of iteration 4
+    assert first.iteration == 3
+    with ARSTrainer(_config(5), tmp_path / "split") as second:
+        assert second.resume() == 3  # the checkpoint written on the interruption
+        summary = second.train(resumed=True)
+    assert summary.iterations == 5
+    assert np.array_equal(second.theta, straight.theta)
+    assert np.array_equal(second.normalizer.moments[""].m2, straight.normalizer.moments[""].m2)
+    rows = read_metrics(tmp_path / "split" / "metrics.csv")
+    assert [r["iteration"] for r in rows] == [1, 2, 3, 4, 5]
+    ref = read_metrics(tmp_path / "straight" / "metrics.csv")
+    assert [r["return_mean"] for r in rows] == [r["return_mean"] for r in ref]
+    assert (tmp_path / "split" / "learning_curve.png").stat().st_size > 1000

@@ -1,0 +1,97 @@
+"""`piars train` and `piars demo`: run folders, resume, one-line errors with exit code 2."""
+
+import subprocess
+import sys
+
+import pytest
+
+from piars.cli import build_parser, main
+from piars.experiment.logger import read_metrics
+
+TINY = ["env.max_episode_steps=20", "ars.num_directions=4", "ars.top_directions=2",
+        "eval.episodes=1", "eval.every=1", "ars.noise_table_size=20000",
+        "train.checkpoint_every=1", "--backend", "serial", "--no-progress"]
+
+
+def _error(capsys):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("piars: error: ")
+    return err[0]
+
+
+def test_train_writes_a_complete_run_folder_and_resumes(tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", "--preset", "halfcheetah_v2t", "--run-dir", str(run), *TINY]
+    assert main([*args, "train.max_iterations=2"]) == 0
+    for name in ("config.yaml", "metrics.csv", "learning_curve.png"):
+        assert (run / name).is_file()
+    assert list((run / "tensorboard").iterdir())
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == \
+        ["ckpt_00000001.pt", "ckpt_00000002.pt"]
+    header = (run / "metrics.csv").read_text().splitlines()[0].split(",")
+    for column in ("iteration", "episodes", "env_steps", "return_mean", "return_max",
+                   "return_std", "eval_return_mean", "wall_s", "steps_per_s"):
+        assert column in header
+    assert "run folder:" in capsys.readouterr().out
+
+    # an existing run folder is never overwritten
+    before = (run / "metrics.csv").read_bytes()
+    assert main([*args, "train.max_iterations=3"]) == 2
+    assert "already exists and is not empty" in _error(capsys)
+    assert (run / "metrics.csv").read_bytes() == before
+
+    # resume: budgets may change, the algorithm may not
+    assert main(["train", "--resume", str(run), "ars.step_size=0.5"]) == 2
+    assert "cannot change on --resume" in _error(capsys)
+    assert main(["train", "--resume", str(run), "train.max_iterations=3", "--no-progress"]) == 0
+    assert [r["iteration"] for r in read_metrics(run / "metrics.csv")] == [1, 2, 3]
+    assert "max_iterations: 3" in (run / "config.yaml").read_text()
+
+
+def test_resume_errors(tmp_path, capsys):
+    assert main(["train", "--resume", str(tmp_path / "missing")]) == 2
+    assert "no run folder there" in _error(capsys)
+    run = tmp_path / "run"
+    assert main(["train", "--preset", "halfcheetah_v2t", "--run-dir", str(run), *TINY,
+                 "train.max_iterations=1"]) == 0
+    capsys.readouterr()
+    (run / "checkpoints" / "ckpt_00000001.pt").write_bytes(b"garbage")
+    assert main(["train", "--resume", str(run)]) == 2
+    assert "is corrupt" in _error(capsys)
+    (run / "checkpoints" / "ckpt_00000001.pt").unlink()
+    assert main(["train", "--resume", str(run)]) == 2
+    assert "no checkpoint in" in _error(capsys)
+
+
+@pytest.mark.parametrize(("extra", "field"), [
+    (["ars.top_directions=40"], "ars.top_directions=40"),
+    (["ars.step_size=-1"], "ars.step_size"),
+    (["env.id=Nope-v1"], "env.id"),
+    (["ars.nope=1"], "ars.nope"),
+])
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, extra, field):
+    run = tmp_path / "run"
+    assert main(["train", "--preset", "halfcheetah_v2t", "--run-dir", str(run), *extra]) == 2
+    assert field in _error(capsys)
+    assert not run.exists()
+
+
+def test_demo_keeps_an_older_demo_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    old = tmp_path / "runs" / "demo"
+    old.mkdir(parents=True)
+    (old / "metrics.csv").write_text("iteration\n1\n")
+    assert main(["demo", *TINY, "train.max_iterations=1"]) == 0
+    assert (tmp_path / "runs" / "demo" / "learning_curve.png").is_file()
+    moved = [p for p in (tmp_path / "runs").iterdir() if p.name.startswith("demo-")]
+    assert len(moved) == 1 and (moved[0] / "metrics.csv").read_text() == "iteration\n1\n"
+
+
+def test_subcommands_are_registered_and_the_console_script_exits_2():
+    parser = build_parser()
+    assert {"train", "demo"} <= set(parser._subparsers._group_actions[0].choices)
+    proc = subprocess.run([sys.executable, "-m", "piars.cli", "train", "--preset", "nope"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        proc.stderr.strip().splitlines()[0]] and "--preset 'nope' is unknown" in proc.stderr

@@ -1,0 +1,110 @@
+"""Typed configs: presets, dotted overrides, one-line errors naming field and allowed values."""
+
+import pytest
+
+from piars.config import (
+    available_presets,
+    dump_config,
+    load_config,
+    parse_config,
+    parse_override,
+)
+from piars.errors import ConfigError
+
+
+def test_presets_exist_and_carry_the_paper_settings():
+    assert {"swimmer_v1", "halfcheetah_v2t", "demo"} <= set(available_presets())
+    sw = load_config("swimmer_v1")
+    assert (sw.env.id, sw.ars.variant, sw.ars.num_directions, sw.ars.top_directions) == \
+        ("Swimmer-v5", "V1", 1, 1)
+    assert (sw.ars.step_size, sw.ars.noise_std) == (0.02, 0.01)
+    hc = load_config("halfcheetah_v2t")
+    assert (hc.ars.variant, hc.ars.num_directions, hc.ars.top_directions) == ("V2-t", 32, 4)
+    assert (hc.ars.step_size, hc.ars.noise_std, hc.env.max_episode_steps) == (0.02, 0.03, 1000)
+
+
+def test_overrides_use_dotted_paths_and_typed_values():
+    cfg = load_config("demo", overrides=["ars.num_directions=16", "ars.step_size=1e-3",
+                                         "env.kwargs.reset_noise_scale=0.2", "seed=5",
+                                         "backend.workers=null", "policy.searched=[weight]"])
+    assert cfg.ars.num_directions == 16 and cfg.ars.step_size == 0.001
+    assert cfg.env.kwargs == {"reset_noise_scale": 0.2}
+    assert cfg.seed == 5 and cfg.backend.workers is None and cfg.policy.searched == ["weight"]
+    assert parse_override("a.b=x=y") == ("a.b", "x=y")
+
+
+def test_resolved_config_round_trips_through_yaml():
+    import yaml
+
+    cfg = load_config("halfcheetah_v2t", overrides=["ars.top_directions=8"])
+    assert parse_config(yaml.safe_load(dump_config(cfg))) == cfg
+
+
+@pytest.mark.parametrize(("override", "pattern"), [
+    ("ars.num_dirs=3", r"unknown config key 'ars.num_dirs' \(allowed: variant, num_directions"),
+    ("bogus.x=1", r"unknown config key 'bogus'"),
+    ("ars.num_directions=abc", r"ars.num_directions='abc' has the wrong type \(allowed: an int"),
+    ("ars.num_directions=2.5", r"ars.num_directions=2.5 has the wrong type"),
+    ("ars.variant=V3", r"ars.variant='V3' .*allowed: one of 'V1', 'V1-t', 'V2', 'V2-t'"),
+    ("ars.top_directions=40", r"ars.top_directions=40 must be between 1 and "
+                              r"ars.num_directions=32"),
+    ("ars.step_size=0", r"ars.step_size=0.0 must be positive"),
+    ("ars.noise_std=-0.1", r"ars.noise_std=-0.1 must be positive"),
+    ("env.id=NoSuchEnv-v0", r"env.id='NoSuchEnv-v0' is not a registered Gymnasium environment "
+                            r"\(allowed: e.g."),
+    ("backend.name=mpi", r"backend.name='mpi' .*allowed: one of 'serial', 'pool', 'ray'"),
+    ("backend.workers=0", r"backend.workers=0 must be positive"),
+    ("algo=ppo", r"algo='ppo' is unknown \(allowed: ars"),
+    ("ars.record_fraction=2", r"ars.record_fraction=2.0 must be in \[0, 1\]"),
+    ("policy.name=mlp", r"policy.name='mlp' is unknown \(allowed: linear"),
+    ("ars.num_directions", r"must look like section.key=value"),
+    ("env.id.x=1", r"env.id is not a section"),
+])
+def test_bad_input_is_one_line_naming_field_and_allowed_values(override, pattern):
+    with pytest.raises(ConfigError, match=pattern) as info:
+        load_config("halfcheetah_v2t", overrides=[override])
+    assert "\n" not in str(info.value)
+
+
+def test_file_errors(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(config_file=tmp_path / "none.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("ars: [1, 2\n")
+    with pytest.raises(ConfigError, match="not valid YAML at line"):
+        load_config(config_file=bad)
+    with pytest.raises(ConfigError, match=r"--preset 'nope' is unknown \(allowed: .*demo"):
+        load_config("nope")
+    good = tmp_path / "good.yaml"
+    good.write_text("env:\n  id: Swimmer-v5\nars:\n  variant: V1\n  num_directions: 2\n")
+    assert load_config(config_file=good).env.id == "Swimmer-v5"
+
+
+def test_algorithms_can_register_their_own_sections():
+    from dataclasses import dataclass
+
+    from piars.algos import registry
+
+    @dataclass
+    class PIConfig:
+        k: int = 5
+        lr: float = 1e-4
+
+    import sys
+    import types
+
+    module = types.ModuleType("_piars_test_algo")
+    module.PIConfig = PIConfig
+    sys.modules["_piars_test_algo"] = module
+    registry.register_algorithm("toy", "piars.algos.ars_trainer:ARSTrainer",
+                                {"pi": "_piars_test_algo:PIConfig"})
+    try:
+        cfg = load_config("demo", overrides=["algo=toy", "pi.k=30"])
+        assert cfg.section("pi") == PIConfig(k=30)
+        with pytest.raises(ConfigError, match="unknown config key 'pi.beta'"):
+            load_config("demo", overrides=["algo=toy", "pi.beta=1"])
+        with pytest.raises(ConfigError, match="unknown config key 'pi'"):
+            load_config("demo", overrides=["pi.k=30"])  # algo ars has no pi section
+    finally:
+        del registry.ALGORITHMS["toy"]
+        del sys.modules["_piars_test_algo"]

@@ -1,0 +1,90 @@
+"""The evaluation protocol: `piars sweep` draws and runs trials, `piars plot` aggregates them."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from piars.cli import main
+from piars.experiment.compare import aggregate, read_run_curve
+from piars.experiment.sweep import draw_trials
+
+TINY = ["env.id=Pendulum-v1", "env.max_episode_steps=30", "ars.num_directions=2",
+        "ars.top_directions=2", "train.max_iterations=2", "eval.every=1", "eval.episodes=1",
+        "train.max_wall_s=null", "--backend", "serial", "--no-progress"]
+
+
+def test_draws_are_seeded_and_in_the_paper_range():
+    a, b = draw_trials(30, seed=3), draw_trials(30, seed=3)
+    assert a == b
+    assert draw_trials(30, seed=4) != a
+    for d in a:
+        assert 0.005 <= d.noise_std <= 0.05 and 0.005 <= d.step_size <= 0.05
+    assert len({d.seed for d in a}) == 30
+
+
+def test_sweep_runs_trials_skips_finished_ones_and_refuses_another_sweep(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    args = ["sweep", "--preset", "demo", *TINY, "--trials", "2", "--out", str(out)]
+    assert main(args) == 0
+    spec = json.loads((out / "sweep.json").read_text())
+    for i, trial in enumerate(spec["trials"]):
+        cfg = yaml.safe_load((out / f"trial-{i:02d}" / "config.yaml").read_text())
+        assert cfg["ars"]["noise_std"] == pytest.approx(trial["noise_std"])
+        assert cfg["ars"]["step_size"] == pytest.approx(trial["step_size"])
+        assert cfg["seed"] == trial["seed"]
+        assert (out / f"trial-{i:02d}" / "trial_done.json").is_file()
+    before = (out / "trial-00" / "metrics.csv").read_text()
+    capsys.readouterr()
+    assert main(args) == 0
+    assert "already finished" in capsys.readouterr().err
+    assert (out / "trial-00" / "metrics.csv").read_text() == before
+    # a different sweep must not mix its trials into this folder
+    other = ["sweep", "--preset", "demo", *TINY, "--trials", "3", "--out", str(out)]
+    assert main(other) == 2
+    assert "holds a different sweep" in capsys.readouterr().err
+    # the drawn fields cannot be overridden
+    assert main(["sweep", "--preset", "demo", "ars.noise_std=0.1", "--out",
+                 str(tmp_path / "x")]) == 2
+
+
+def _fake_run(path, algo, episodes, returns):
+    path.mkdir(parents=True)
+    (path / "config.yaml").write_text(yaml.safe_dump({"algo": algo, "env": {"id": "X"}}))
+    lines = ["iteration,episodes,eval_return_mean"]
+    lines += [f"{i},{e},{r}" for i, (e, r) in enumerate(zip(episodes, returns, strict=True))]
+    (path / "metrics.csv").write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_aggregate_gives_mean_and_standard_error_per_algorithm(tmp_path):
+    runs = [
+        _fake_run(tmp_path / "a0", "piars", [0, 100, 200], [0.0, 1.0, 2.0]),
+        _fake_run(tmp_path / "a1", "piars", [0, 100, 200, 300], [0.0, 3.0, 4.0, 9.0]),
+        _fake_run(tmp_path / "b0", "ars", [0, 100, 200], [1.0, 1.0, 1.0]),
+    ]
+    summary = aggregate([read_run_curve(r) for r in runs])
+    assert set(summary) == {"piars", "ars"}
+    p = summary["piars"]
+    assert p["runs"] == 2
+    assert p["episodes"][-1] == 200  # stops where the shortest run stops
+    assert p["final_mean"] == pytest.approx(3.0)
+    assert p["final_stderr"] == pytest.approx(np.std([2.0, 4.0], ddof=1) / math.sqrt(2))
+    # step-function reading: just below 100 episodes both runs still show their first value
+    below = max(i for i, e in enumerate(p["episodes"]) if e < 100)
+    assert p["mean"][below] == pytest.approx(0.0)
+    assert summary["ars"]["final_stderr"] == 0.0
+
+
+def test_plot_command_writes_png_svg_and_json(tmp_path, capsys):
+    runs = [_fake_run(tmp_path / f"r{i}", "ars", [0, 10], [0.0, float(i)]) for i in range(3)]
+    out = tmp_path / "fig" / "cmp.png"
+    assert main(["plot", *map(str, runs), "--out", str(out), "--reference", "1.5"]) == 0
+    for suffix in (".png", ".svg", ".json"):
+        assert out.with_suffix(suffix).stat().st_size > 0
+    assert "ars: n=3" in capsys.readouterr().out
+    assert main(["plot", str(tmp_path / "missing")]) == 2
