@@ -9,7 +9,15 @@ from __future__ import annotations
 import gymnasium as gym
 
 # id -> (entry point, max_episode_steps or None, kwargs)
-_ENVIRONMENTS: dict[str, tuple[str, int | None, dict]] = {}
+_ENVIRONMENTS: dict[str, tuple[str, int | None, dict]] = {
+    "piars/FlatGround-v0": ("piars.envs.flat_ground:make_flat_ground", None, {}),
+    "piars/UnevenSteppingStones-v0": ("piars.envs.tasks:make_uneven_stepping_stones", None, {}),
+    "piars/EasySteppingStones-v0": ("piars.envs.tasks:make_easy_stepping_stones", None, {}),
+    "piars/FourStoneCourse-v0": ("piars.envs.tasks:make_four_stone_course", None, {}),
+    "piars/QuincuncialPiles-v0": ("piars.envs.tasks:make_quincuncial_piles", None, {}),
+    "piars/MovingPlatforms-v0": ("piars.envs.tasks:make_moving_platforms", None, {}),
+    "piars/IndoorNavigation-v0": ("piars.envs.tasks:make_indoor_navigation", None, {}),
+}
 
 
 def _register_all() -> None:

@@ -1,0 +1,413 @@
+"""The hierarchical locomotion controller: 20-d high-level command in, hybrid motor command out.
+
+Structure (rates with the default ControllerConfig and 1 ms physics):
+- every physics step the motor model runs the PD + feed-forward law on fresh joint readings,
+  with the swing legs' position targets advanced along their target velocity;
+- every `control_period_steps` (10 ms) the controller reads the sensors, updates the state
+  estimator and the gait scheduler, plans the swing feet (trajectory -> leg IK -> PD targets)
+  and maps the MPC forces of the stance legs to torques, tau = -J_yaw^T f_yaw;
+- every `mpc_period_steps` (20 ms) the convex MPC is solved over its 10 x 25 ms horizon with
+  the contact schedule that the gait scheduler plans for that horizon.
+
+The command (the policy's action, normalised to [-1, 1]; `ACTION_LOW` / `ACTION_HIGH` give the
+physical ranges, SPEC 3 table):
+    0-11   foothold offset per leg FR, FL, RR, RL (x, y, z), m, relative to the nominal foothold
+    12-15  peak swing height per leg, m (above the higher end of the swing)
+    16     desired CoM height, m (base origin above the ground under the stance feet)
+    17     desired base roll, rad
+    18     desired base pitch, rad
+    19     desired yaw rate (twist), rad/s
+Action 0 is the middle of every range: footholds 2.5 cm ahead of nominal, 7.5 cm swings,
+CoM height 0.445 m, level body, no twist; the inverse-Raibert rule turns that into a forward
+trot at about 0.25 m/s. A leg takes its foothold and swing height from the latest command at
+the moment it lifts off (the reference took them one policy step late).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from piars.envs.control import gait as gait_module
+from piars.envs.control import state_estimation, swing
+from piars.envs.control.gait import GaitParams, GaitScheduler, LegState
+from piars.envs.control.mpc import ConvexMPC, MPCDesired, MPCParams, MPCState, rotation_roll_pitch
+from piars.envs.robot import kinematics
+from piars.envs.robot.laikago import (
+    STANDING_URDF,
+    TOE_RADIUS_M,
+    Laikago,
+    SensorReadings,
+)
+from piars.errors import ConfigError
+
+ACTION_DIM = 20
+ACTION_LOW = np.array([-0.05, -0.05, -0.03] * 4 + [0.05] * 4 + [0.42, -0.1, -0.2, -0.2])
+ACTION_HIGH = np.array([0.10, 0.05, 0.03] * 4 + [0.10] * 4 + [0.47, 0.1, 0.2, 0.2])
+ACTION_NAMES = tuple(
+    [f"foothold_{leg}_{axis}" for leg in kinematics.LEG_NAMES for axis in "xyz"]
+    + [f"swing_height_{leg}" for leg in kinematics.LEG_NAMES]
+    + ["com_height", "roll", "pitch", "twist"]
+)
+_SWING = int(LegState.SWING)
+_LOST = int(LegState.LOST_CONTACT)
+_STANCE_LIKE = (int(LegState.STANCE), int(LegState.EARLY_CONTACT))
+_ACTION_MID = 0.5 * (ACTION_LOW + ACTION_HIGH)
+_ACTION_HALF = 0.5 * (ACTION_HIGH - ACTION_LOW)
+# Nominal footholds: the standing pose's toes, in the base frame (x, y only).
+NOMINAL_FOOTHOLDS_XY = kinematics.foot_positions_base(STANDING_URDF)[:, :2].copy()
+
+
+def decode_action(action: np.ndarray) -> np.ndarray:
+    """Physical command values (20,) from a normalised action; raises ValueError on bad input."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != (ACTION_DIM,):
+        raise ConfigError(f"action must have shape ({ACTION_DIM},), got {a.shape}")
+    bad = ~np.isfinite(a) | (np.abs(a) > 1.0 + 1e-6)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ConfigError(
+            f"action[{i}] ({ACTION_NAMES[i]}) must be a finite number in [-1, 1], got {a[i]!r}")
+    return _ACTION_MID + _ACTION_HALF * np.clip(a, -1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    gait: GaitParams = gait_module.TROT
+    mpc: MPCParams = field(default_factory=MPCParams)
+    estimator: state_estimation.EstimatorParams = field(
+        default_factory=state_estimation.EstimatorParams)
+    # Physics steps between controller updates (10 ms) and between MPC solves (20 ms): measured
+    # to walk, turn and recover as well as 5 / 10 ms at 25 % less wall time.
+    control_period_steps: int = 10
+    mpc_period_steps: int = 20  # a multiple of control_period_steps
+    # Inverse-Raibert gains (reference: -0.25, -0.1 with its sign convention).
+    raibert_gain_xy: tuple[float, float] = (0.25, 0.1)
+    max_desired_speed_mps: float = 1.0
+    # The swing foot aims this far below the ground so it lands firmly and is seen to land.
+    touchdown_depth_m: float = 0.02
+    # The swing trajectory ends at this fraction of the scheduled swing and the foot then holds
+    # its landing target (1: the trajectory spans the whole swing; measured, 0.9 gave no better
+    # footholds on flat ground).
+    swing_trajectory_fraction: float = 1.0
+    # A stance foot that lost its contact is pushed this far down to find the ground.
+    reach_down_m: float = 0.05
+    # Slow corrections the MPC lacks (it resets yaw to 0 every solve and does not know the
+    # lumped-leg CoM offset or the toes' spinning friction): a heading hold on the integral of
+    # the commanded twist, and integrators on the roll, pitch and height errors.
+    heading_gain_per_s: float = 2.0
+    max_heading_error_rad: float = 0.3
+    attitude_integral_gain_per_s: float = 2.0
+    max_attitude_correction_rad: float = 0.1
+    height_integral_gain_per_s: float = 2.0
+    max_height_correction_m: float = 0.03
+
+    def __post_init__(self) -> None:
+        if self.control_period_steps < 1:
+            raise ConfigError(
+                f"control_period_steps must be >= 1, got {self.control_period_steps}")
+        if not 0.5 <= self.swing_trajectory_fraction <= 1.0:
+            raise ConfigError("swing_trajectory_fraction must be in [0.5, 1], got "
+                              f"{self.swing_trajectory_fraction}")
+        if self.mpc_period_steps < 1 or self.mpc_period_steps % self.control_period_steps:
+            raise ConfigError(
+                "mpc_period_steps must be a positive multiple of control_period_steps, "
+                f"got {self.mpc_period_steps}")
+
+
+@dataclass
+class ControllerTimings:
+    """Accumulated wall seconds per part (the benchmark reads them)."""
+
+    estimation_s: float = 0.0
+    mpc_build_s: float = 0.0
+    mpc_solve_s: float = 0.0
+    swing_ik_s: float = 0.0
+    stance_s: float = 0.0
+    mpc_calls: int = 0
+    mpc_times_s: list = field(default_factory=list)
+
+
+class LocomotionController:
+    """Gait scheduler + swing legs + convex MPC + state estimation on one Laikago."""
+
+    def __init__(self, robot: Laikago, config: ControllerConfig, time_step_s: float,
+                 profile: bool = False) -> None:
+        self.robot = robot
+        self.config = config
+        self.time_step_s = time_step_s
+        self.control_dt_s = config.control_period_steps * time_step_s
+        self.gait = GaitScheduler(config.gait)
+        self.mpc = ConvexMPC(config.mpc)
+        self.estimator = state_estimation.COMVelocityEstimator(config.estimator)
+        self.sensors = SensorReadings()
+        self.profile = profile
+        self.timings = ControllerTimings()
+        kd = np.array(robot.motor.params.kd_per_leg)
+        self._kd = np.tile(kd, 4)
+        self._swing_kp = robot.motor.params.swing_kp
+        # Hybrid motor command, reused every step.
+        self.q_des = STANDING_URDF.copy()
+        self._q_des_now = STANDING_URDF.copy()
+        self.qd_des = np.zeros(12)
+        self.kp = np.zeros(12)
+        self.kd = self._kd.copy()
+        self.tau_ff = np.zeros(12)
+        self.command = decode_action(np.zeros(ACTION_DIM))
+        self.reset()
+
+    # ------------------------------------------------------------------ API
+    def reset(self) -> None:
+        self.gait.reset()
+        self.mpc.reset()
+        self.estimator.reset()
+        self.time_s = 0.0
+        self._steps = 0
+        self.failure: str | None = None
+        self.com_height_m = 0.45
+        self.velocity_yaw = np.zeros(3)
+        self.desired_velocity_xy = np.zeros(2)
+        self.forces_yaw = np.zeros((4, 3))
+        self.liftoff_base = kinematics.foot_positions_base(STANDING_URDF)
+        self.landing_xy = NOMINAL_FOOTHOLDS_XY.copy()
+        self.landing_dz = np.zeros(4)
+        self.swing_height_m = np.full(4, 0.075)
+        self.foot_positions_base = self.liftoff_base.copy()
+        self.foot_jacobians_base = np.zeros((4, 3, 3))
+        self._lost_targets = np.zeros((4, 3))
+        self._was_lost = np.zeros(4, dtype=bool)
+        self.touchdown_positions_base = np.full((4, 3), np.nan)
+        self.swing_targets_base = np.zeros((4, 3))
+        self.heading_ref_rad: float | None = None
+        self.attitude_correction_rad = np.zeros(2)
+        self.height_correction_m = 0.0
+        self.desired_yaw_rate_radps = 0.0
+
+    def set_action(self, action: np.ndarray) -> None:
+        """Take a new normalised 20-d command: body height, attitude and twist at once, footholds
+        and swing heights for each leg from its next lift-off."""
+        self.command = decode_action(action)
+
+    def step_physics(self, rng: np.random.Generator) -> str | None:
+        """Run the controller if due, then apply the motor command for one physics step.
+
+        Returns None, or the reason the episode must end ("qp_failure", "non_finite_state");
+        then nothing was sent to the simulator.
+        """
+        robot = self.robot
+        since_control = self._steps % self.config.control_period_steps
+        if since_control == 0:
+            robot.read_state()
+            if not robot.state_is_finite():
+                return "non_finite_state"
+            failure = self._control(rng)
+            if failure is not None:
+                return failure
+            q_des = self.q_des
+        else:
+            robot.read_joint_state()
+            # Between updates the swing targets move on along their velocity (0 for stance).
+            q_des = self._q_des_now
+            np.multiply(self.qd_des, since_control * self.time_step_s, out=q_des)
+            q_des += self.q_des
+        # Non-finite joint readings give non-finite torques, which are never sent.
+        if not robot.apply_command(q_des, self.qd_des, self.kp, self.kd, self.tau_ff):
+            return "non_finite_state"
+        self._steps += 1
+        self.time_s = self._steps * self.time_step_s
+        return None
+
+    # ------------------------------------------------------------- internals
+    def _control(self, rng: np.random.Generator) -> str | None:
+        cfg = self.config
+        robot = self.robot
+        prof = self.profile
+        t0 = _now() if prof else 0.0
+        s = robot.sense(rng, self.sensors, self.control_dt_s)
+        rot = s.rot_world_from_base
+        roll, pitch = float(s.rpy_rad[0]), float(s.rpy_rad[1])
+        rot_rp = rotation_roll_pitch(roll, pitch)  # yaw frame from base frame
+        q = s.joint_angles_rad.reshape(4, 3)
+        feet, jac = kinematics.foot_positions_and_jacobians_base(q)
+        self.foot_positions_base = feet
+        self.foot_jacobians_base = jac
+        foot_vel = (jac @ s.joint_velocities_radps.reshape(4, 3, 1))[:, :, 0]
+        # Plain ints: comparing numpy arrays with IntEnum members costs an enum lookup each time.
+        prev = self.gait.leg_states.tolist()
+        stance_contact = np.array([st in _STANCE_LIKE for st in prev]) & s.foot_contacts
+        self.estimator.update(self.control_dt_s, s.accelerometer_base_mps2, rot,
+                              s.gyro_base_radps, feet, foot_vel, stance_contact)
+        self.velocity_yaw = self.estimator.velocity_yaw
+        # Height above the contact surface: toe-centre height plus the toe radius.
+        toe_height = state_estimation.estimate_com_height(
+            feet, rot, stance_contact, self.com_height_m - TOE_RADIUS_M)
+        self.com_height_m = toe_height + TOE_RADIUS_M
+        self.gait.update(self.time_s, s.foot_contacts)
+        if prof:
+            t1 = _now()
+            self.timings.estimation_s += t1 - t0
+            t0 = t1
+
+        states = self.gait.leg_states.tolist()
+        cmd = self.command
+        # New swings: remember where they start and take the newest command's target.
+        if self.gait.lifted_off.any():
+            for leg in np.flatnonzero(self.gait.lifted_off):
+                self.liftoff_base[leg] = feet[leg]
+                self.landing_xy[leg] = NOMINAL_FOOTHOLDS_XY[leg] + cmd[3 * leg: 3 * leg + 2]
+                self.landing_dz[leg] = cmd[3 * leg + 2]
+                self.swing_height_m[leg] = cmd[12 + leg]
+        for leg in range(4):
+            if prev[leg] == _SWING and states[leg] in _STANCE_LIKE:
+                self.touchdown_positions_base[leg] = feet[leg]
+
+        self._update_desired_velocity()
+        self._update_corrections(s)
+        failure = None
+        if self._steps % cfg.mpc_period_steps == 0:
+            failure = self._solve_mpc(roll, pitch, rot_rp, feet, s)
+            if failure is not None:
+                return failure
+        if prof:
+            t0 = _now()
+
+        swing_legs = np.array([st == _SWING for st in states])
+        lost = np.array([st == _LOST for st in states])
+        self._swing_legs(swing_legs, lost, feet, jac, rot_rp, q)
+        if prof:
+            t1 = _now()
+            self.timings.swing_ik_s += t1 - t0
+            t0 = t1
+        # Stance: tau = -J_yaw^T f_yaw = -J_base^T R_rp^T f_yaw, kp 0, motor damping kd.
+        f_base = self.forces_yaw @ rot_rp  # rows: R_rp^T f for each leg
+        tau = -(np.transpose(jac, (0, 2, 1)) @ f_base[:, :, None]).reshape(12)
+        for leg in range(4):
+            if states[leg] in _STANCE_LIKE:
+                sl = slice(3 * leg, 3 * leg + 3)
+                self.kp[sl] = 0.0
+                self.q_des[sl] = q[leg]
+                self.qd_des[sl] = 0.0
+                self.tau_ff[sl] = tau[sl]
+        if prof:
+            self.timings.stance_s += _now() - t0
+        return None
+
+    def _update_desired_velocity(self) -> None:
+        """Inverse Raibert: the CoM velocity at which the commanded footholds are neutral."""
+        swinging = [i for i, st in enumerate(self.gait.desired_leg_states.tolist())
+                    if st == _SWING]
+        if not swinging:
+            return
+        vx, vy = float(self.velocity_yaw[0]), float(self.velocity_yaw[1])
+        half_t = 0.5 * self.gait.swing_duration_s
+        kx, ky = self.config.raibert_gain_xy
+        offsets = (self.landing_xy - NOMINAL_FOOTHOLDS_XY).tolist()
+        n = len(swinging)
+        mean_x = sum(offsets[i][0] for i in swinging) / n
+        mean_y = sum(offsets[i][1] for i in swinging) / n
+        limit = self.config.max_desired_speed_mps
+        self.desired_velocity_xy = np.array([
+            min(limit, max(-limit, vx + (mean_x - half_t * vx) / kx)),
+            min(limit, max(-limit, vy + (mean_y - half_t * vy) / ky))])
+
+    def _update_corrections(self, s: SensorReadings) -> None:
+        cfg = self.config
+        cmd = self.command
+        dt = self.control_dt_s
+        yaw = float(s.rpy_rad[2])
+        if self.heading_ref_rad is None:
+            self.heading_ref_rad = yaw
+        self.heading_ref_rad += float(cmd[19]) * dt
+        error = (self.heading_ref_rad - yaw + np.pi) % (2.0 * np.pi) - np.pi
+        limit = cfg.max_heading_error_rad
+        if abs(error) > limit:  # anti-windup: never chase more than `limit` of lost heading
+            error = float(np.clip(error, -limit, limit))
+            self.heading_ref_rad = yaw + error
+        self.desired_yaw_rate_radps = float(cmd[19]) + cfg.heading_gain_per_s * error
+        ki = cfg.attitude_integral_gain_per_s * dt
+        self.attitude_correction_rad += ki * (cmd[17:19] - s.rpy_rad[:2])
+        np.clip(self.attitude_correction_rad, -cfg.max_attitude_correction_rad,
+                cfg.max_attitude_correction_rad, out=self.attitude_correction_rad)
+        self.height_correction_m += cfg.height_integral_gain_per_s * dt * (
+            cmd[16] - self.com_height_m)
+        limit = cfg.max_height_correction_m
+        self.height_correction_m = float(np.clip(self.height_correction_m, -limit, limit))
+
+    def _solve_mpc(self, roll, pitch, rot_rp, feet, s: SensorReadings) -> str | None:
+        cmd = self.command
+        state = MPCState(
+            roll_rad=roll, pitch_rad=pitch, com_height_m=self.com_height_m,
+            com_velocity_yaw=self.velocity_yaw,
+            angular_velocity_yaw=rot_rp @ s.gyro_base_radps)
+        desired = MPCDesired(
+            com_height_m=float(cmd[16]) + self.height_correction_m,
+            com_velocity_yaw=self.desired_velocity_xy,
+            roll_rad=float(cmd[17] + self.attitude_correction_rad[0]),
+            pitch_rad=float(cmd[18] + self.attitude_correction_rad[1]),
+            yaw_rate_radps=self.desired_yaw_rate_radps)
+        feet_yaw = feet @ rot_rp.T
+        feet_yaw[:, 2] -= TOE_RADIUS_M  # forces act at the contact point under the toe sphere
+        schedule = self.gait.contact_schedule(self.config.mpc.horizon_steps, self.config.mpc.dt_s)
+        solution = self.mpc.solve(state, desired, feet_yaw, schedule)
+        t = self.timings
+        t.mpc_build_s += solution.build_time_s
+        t.mpc_solve_s += solution.solve_time_s
+        t.mpc_calls += 1
+        if self.profile:
+            t.mpc_times_s.append(solution.build_time_s + solution.solve_time_s)
+        if not solution.ok or not np.isfinite(solution.forces_yaw).all():
+            self.failure = f"qp_failure: {solution.status}"
+            return "qp_failure"
+        self.forces_yaw = solution.forces_yaw
+        return None
+
+    def _swing_legs(self, swing_legs, lost, feet, jac, rot_rp, q) -> None:
+        if not (swing_legs.any() or lost.any()):
+            self._was_lost[:] = False
+            return
+        up_base = rot_rp[2]  # world z in the base frame: R_world_from_base^T e_z (yaw-free)
+        targets = feet.copy()
+        velocities = np.zeros((4, 3))
+        ground_z_yaw = -self.com_height_m + TOE_RADIUS_M  # toe-centre height of the ground
+        fraction = self.config.swing_trajectory_fraction
+        duration = self.gait.swing_duration_s * fraction
+        for leg in np.flatnonzero(swing_legs):
+            # The foothold is commanded in the yaw-aligned frame (horizontal offsets from the
+            # nominal foothold, height from the ground under the body), so a tilted body does
+            # not move it; measured, this is what keeps fast and sideways trots upright (with
+            # base-frame x, y, as in the reference, a 0.5 m/s sideways trot rolls over).
+            landing_yaw = np.array([self.landing_xy[leg, 0], self.landing_xy[leg, 1],
+                                    ground_z_yaw + self.landing_dz[leg]
+                                    - self.config.touchdown_depth_m])
+            landing = rot_rp.T @ landing_yaw
+            phase = min(1.0, float(self.gait.normalized_phase[leg]) / fraction)
+            args = (phase, self.liftoff_base[leg], landing, float(self.swing_height_m[leg]),
+                    up_base)
+            targets[leg] = swing.swing_foot_position(*args)
+            velocities[leg] = swing.swing_foot_velocity(*args, duration)
+        self.swing_targets_base = targets
+        newly_lost = lost & ~self._was_lost
+        self._lost_targets[newly_lost] = feet[newly_lost] - self.config.reach_down_m * up_base
+        targets[lost] = self._lost_targets[lost]
+        self._was_lost[:] = lost
+        active = swing_legs | lost
+        # Two Newton steps from the measured angles, the first with the Jacobian we have.
+        q_sol = kinematics.leg_inverse_kinematics(targets, q, iterations=2, tolerance_m=1e-4,
+                                                  initial_fk=(feet, jac))
+        for leg in np.flatnonzero(active):
+            sl = slice(3 * leg, 3 * leg + 3)
+            self.kp[sl] = self._swing_kp
+            self.q_des[sl] = q_sol[leg]
+            if swing_legs[leg]:  # qd_des = J^-1 v_foot
+                self.qd_des[sl] = kinematics._solve_damped(jac[leg].tolist(),
+                                                           velocities[leg].tolist(), 1e-6)
+            else:
+                self.qd_des[sl] = 0.0
+            self.tau_ff[sl] = 0.0
+
+
+def _now() -> float:
+    import time
+
+    return time.perf_counter()

@@ -1,0 +1,367 @@
+"""One Gymnasium environment for every locomotion task: a scene, a task and optional cameras.
+
+Action: Box(-1, 1, (20,)), the controller's high-level command (`piars.envs.control.controller`,
+action 0 = nominal forward trot). One env step is `policy_dt_s` (50 ms = 50 physics steps,
+20 Hz). Observation: a dict with "proprio" (48,) float32, one key per camera (its name,
+`camera.output_shape` float32 metres) and the task's extra keys. "proprio", in order:
+    0      estimated CoM height above the ground under the stance feet, m
+    1-2    roll, pitch from the IMU, rad
+    3-5    estimated CoM velocity, yaw-aligned frame, m/s
+    6-7    gyroscope roll and pitch rates, rad/s (base frame)
+    8-19   foot positions in the base frame, FR FL RR RL x (x, y, z), from the joint encoders, m
+    20-23  foot contacts (1 = contact)
+    24-27  gait phases in [-1, 1) (stance phase, or swing phase - 1)
+    28-47  previous action (normalised)
+Everything the policy sees comes from the noisy sensors and the estimators, never ground truth.
+
+Episodes end (`terminated`) with `info["termination_reason"]` one of TERMINATION_REASONS, or a
+task reason; they are truncated at `time_limit_s` with reason "time_limit".
+- "fell": base less than 0.15 m above the ground under it (the scene's height at the base x, y;
+  over a gap, the last finite one);
+- "roll" |roll| > 0.3 rad; "pitch" |pitch| > 1 rad;
+- "invalid_joints": a knee bent backwards past straight;
+- "body_contact": any link other than a lower leg or toe touches the world;
+- "qp_failure": the MPC QP failed; "non_finite_state": the simulation blew up. In both cases the
+  failing command never reaches the simulator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import gymnasium
+import numpy as np
+import pybullet
+from gymnasium import spaces
+
+from piars.envs.control.controller import (
+    ACTION_DIM,
+    ControllerConfig,
+    LocomotionController,
+    decode_action,
+)
+from piars.envs.randomization import DynamicsRandomization
+from piars.envs.robot import kinematics
+from piars.envs.robot.laikago import Laikago, PhysicsSettings, SensorNoise
+from piars.envs.robot.motor import MotorParams
+from piars.envs.scene import Scene
+from piars.envs.task import RobotState, Task
+from piars.errors import ConfigError
+
+PROPRIO_DIM = 48
+TERMINATION_REASONS = ("fell", "roll", "pitch", "invalid_joints", "body_contact", "qp_failure",
+                       "non_finite_state", "time_limit")
+MIN_COM_HEIGHT_M = 0.15
+MAX_ROLL_RAD = 0.3
+MAX_PITCH_RAD = 1.0
+
+
+@dataclass(frozen=True)
+class LocomotionEnvConfig:
+    physics: PhysicsSettings = field(default_factory=PhysicsSettings)
+    motor: MotorParams = field(default_factory=MotorParams)
+    sensor_noise: SensorNoise = field(default_factory=SensorNoise)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    randomization: DynamicsRandomization | None = field(default_factory=DynamicsRandomization)
+    policy_dt_s: float = 0.05
+    time_limit_s: float = 20.0
+    settle_s: float = 0.3
+    lores_visuals: bool = True
+    # 1 (default): every reset is a fresh world with the robot loaded again, and a seed
+    # reproduces an episode bit for bit. N > 1: keep the robot's body for N - 1 resets and
+    # clear only the scene's bodies; a reset then costs 0.14 s instead of 0.4-0.7 s (loaded
+    # machine), but Bullet's carried-over solver caches make a seed's episode differ by ~1e-4
+    # in the observations after 1 s.
+    full_reset_every: int = 1
+    render_width_px: int = 480
+    render_height_px: int = 360
+
+    def __post_init__(self) -> None:
+        steps = self.policy_dt_s / self.physics.time_step_s
+        if not (self.policy_dt_s > 0 and abs(steps - round(steps)) < 1e-6 and round(steps) >= 1):
+            raise ConfigError(f"policy_dt_s must be a positive multiple of the physics time step "
+                              f"{self.physics.time_step_s}, got {self.policy_dt_s}")
+        if not self.time_limit_s > 0:
+            raise ConfigError(f"time_limit_s must be > 0, got {self.time_limit_s}")
+        if self.full_reset_every < 1:
+            raise ConfigError(f"full_reset_every must be >= 1, got {self.full_reset_every}")
+        if not 0 <= self.settle_s <= 5:
+            raise ConfigError(f"settle_s must be in [0, 5], got {self.settle_s}")
+
+    @property
+    def physics_steps_per_policy_step(self) -> int:
+        return int(round(self.policy_dt_s / self.physics.time_step_s))
+
+
+class LocomotionEnv(gymnasium.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(self, scene: Scene, task: Task, cameras=(), config: LocomotionEnvConfig | None
+                 = None, render_mode: str | None = None) -> None:
+        self.scene = scene
+        self.task = task
+        self.cameras = tuple(cameras)
+        self.config = config if config is not None else LocomotionEnvConfig()
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.config.policy_dt_s)))
+        self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+        obs = {"proprio": spaces.Box(-np.inf, np.inf, (PROPRIO_DIM,), np.float32)}
+        for cam in self.cameras:
+            far = float(getattr(getattr(cam, "config", None), "far_m", np.inf))
+            obs[cam.name] = spaces.Box(0.0, far, tuple(cam.output_shape), np.float32)
+        obs.update(task.extra_observation_space())
+        self.observation_space = spaces.Dict(obs)
+        self.client = pybullet.connect(pybullet.DIRECT)
+        self.robot: Laikago | None = None
+        self.controller: LocomotionController | None = None
+        self.dynamics = None
+        self._state: RobotState | None = None
+        self._last_obs: dict | None = None
+        self._previous_action = np.zeros(ACTION_DIM)
+        self._proprio = np.zeros(PROPRIO_DIM, dtype=np.float32)
+        self._ground_height_m = 0.0
+        self._resets_since_full = 0
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        rng = self.np_random
+        cfg = self.config
+        c = self.client
+        previous = self.robot
+        reuse = previous is not None and self._resets_since_full < cfg.full_reset_every - 1
+        if reuse:
+            self._clear_all_but(previous.body_id)
+            self._resets_since_full += 1
+        else:
+            pybullet.resetSimulation(physicsClientId=c)
+            self._resets_since_full = 0
+        pybullet.setGravity(0.0, 0.0, -cfg.physics.gravity_mps2, physicsClientId=c)
+        pybullet.setPhysicsEngineParameter(
+            fixedTimeStep=cfg.physics.time_step_s,
+            numSolverIterations=cfg.physics.solver_iterations,
+            enableConeFriction=int(cfg.physics.cone_friction), physicsClientId=c)
+        spawn = self.scene.build(c, rng)
+        randomization = cfg.randomization or DynamicsRandomization.off()
+        sample = randomization.sample(rng)
+        self.dynamics = sample
+        motor = MotorParams(cfg.motor.swing_kp, cfg.motor.kd_per_leg, cfg.motor.torque_limit_nm,
+                            min(0.05, cfg.motor.latency_s + sample.latency_s))
+        robot = Laikago(c, cfg.physics, motor, cfg.sensor_noise.scaled(sample.sensor_noise_scale),
+                        lores_visuals=cfg.lores_visuals)
+        if reuse:
+            robot.adopt(previous, np.asarray(spawn.position_world, dtype=float),
+                        float(spawn.yaw_rad))
+        else:
+            robot.load(np.asarray(spawn.position_world, dtype=float), float(spawn.yaw_rad))
+        robot.set_mass_scale(sample.base_mass_scale, sample.leg_mass_scale, sample.inertia_scale)
+        robot.set_foot_friction(sample.foot_friction * cfg.physics.foot_friction)
+        if sample.motor_strength is not None:
+            robot.motor.strength = np.asarray(sample.motor_strength, dtype=float)
+        robot.motor.gain_scale = sample.motor_gain_scale
+        robot.settle(cfg.settle_s)
+        self.robot = robot
+        self.controller = LocomotionController(robot, cfg.controller, cfg.physics.time_step_s)
+        self._ground_height_m = self._ground_under(robot.base_position_world, 0.0)
+        self._start_xy = robot.base_position_world[:2].copy()
+        self._previous_action = np.zeros(ACTION_DIM)
+        self._time_s = 0.0
+        self._state = self._robot_state()
+        self.task.reset(self._state, self.scene, rng)
+        for cam in self.cameras:
+            cam.reset()
+        # One controller update fills the estimator-based observation before the first action.
+        self.controller.set_action(self._previous_action)
+        self._observe_controller_state(rng)
+        obs = self._observation(rng)
+        self._last_obs = obs
+        return obs, self._info(False)
+
+    def _clear_all_but(self, keep_body: int) -> None:
+        """Remove every constraint and every body except keep_body: the scene's old world."""
+        c = self.client
+        for i in reversed(range(pybullet.getNumConstraints(physicsClientId=c))):
+            pybullet.removeConstraint(pybullet.getConstraintUniqueId(i, physicsClientId=c),
+                                      physicsClientId=c)
+        bodies = [pybullet.getBodyUniqueId(i, physicsClientId=c)
+                  for i in range(pybullet.getNumBodies(physicsClientId=c))]
+        for body in bodies:
+            if body != keep_body:
+                pybullet.removeBody(body, physicsClientId=c)
+
+    def _observe_controller_state(self, rng) -> None:
+        ctrl = self.controller
+        ctrl.robot.read_state()
+        ctrl._control(rng)
+
+    # ------------------------------------------------------------------- step
+    def step(self, action):
+        if self.controller is None:
+            raise RuntimeError("call reset() before step()")
+        decode_action(action)  # validates: a ConfigError (ValueError) names the bad entry
+        action = np.asarray(action, dtype=np.float64)
+        ctrl = self.controller
+        robot = self.robot
+        ctrl.set_action(action)
+        c = self.client
+        rng = self.np_random
+        scene_update = self.scene.update
+        period = ctrl.config.control_period_steps
+        dt = self.config.physics.time_step_s
+        reason: str | None = None
+        steps_done = 0
+        for _ in range(self.config.physics_steps_per_policy_step):
+            controlled = ctrl._steps % period == 0
+            reason = ctrl.step_physics(rng)
+            if reason is not None:
+                break
+            if controlled:
+                reason = self._check_termination()
+                if reason is not None:
+                    break
+            pybullet.stepSimulation(physicsClientId=c)
+            steps_done += 1
+            self._time_s += dt
+            scene_update(c, self._time_s)
+        self._previous_action = action.copy()
+        prev = self._state
+        if reason == "non_finite_state":
+            obs = self._last_obs
+            reward = 0.0
+        else:
+            robot.read_state()
+            if not robot.state_is_finite():
+                reason = "non_finite_state"
+                obs, reward = self._last_obs, 0.0
+            else:
+                self._ground_height_m = self._ground_under(robot.base_position_world,
+                                                           self._ground_height_m)
+                self._state = self._robot_state()
+                if reason is None:
+                    reason = self._check_termination()
+                if reason is None:
+                    reason = self.task.terminated(self._state)
+                elapsed = max(steps_done, 1) * dt
+                reward = float(self.task.reward(prev, self._state, elapsed))
+                obs = self._observation(rng)
+                self._last_obs = obs
+        truncated = False
+        if reason is None and self._time_s >= self.config.time_limit_s - 1e-9:
+            truncated = True
+            reason = "time_limit"
+        terminated = reason is not None and not truncated
+        info = self._info(reason is not None)
+        if reason is not None:
+            info["termination_reason"] = reason
+            if reason == "qp_failure" and ctrl.failure:
+                info["qp_status"] = ctrl.failure
+        return obs, reward, terminated, truncated, info
+
+    # -------------------------------------------------------------- internals
+    def _ground_under(self, position_world, previous: float) -> float:
+        h = float(self.scene.ground_height_m(float(position_world[0]), float(position_world[1])))
+        return h if math.isfinite(h) else previous
+
+    def _check_termination(self) -> str | None:
+        robot = self.robot
+        if robot.body_contact:
+            return "body_contact"
+        if robot.invalid_joints():
+            return "invalid_joints"
+        if robot.base_position_world[2] - self._ground_height_m < MIN_COM_HEIGHT_M:
+            return "fell"
+        rot = robot.rot_world_from_base
+        roll = math.atan2(rot[2, 1], rot[2, 2])
+        pitch = -math.asin(max(-1.0, min(1.0, rot[2, 0])))
+        if abs(roll) > MAX_ROLL_RAD:
+            return "roll"
+        if abs(pitch) > MAX_PITCH_RAD:
+            return "pitch"
+        return None
+
+    def _robot_state(self) -> RobotState:
+        r = self.robot
+        rot = r.rot_world_from_base.copy()
+        rpy = r.rpy()
+        cy, sy = math.cos(rpy[2]), math.sin(rpy[2])
+        rot_yaw_t = np.array([[cy, sy, 0.0], [-sy, cy, 0.0], [0.0, 0.0, 1.0]])
+        feet_base = kinematics.foot_positions_base(r.joint_angles)
+        return RobotState(
+            time_s=self._time_s,
+            base_position_world=r.base_position_world.copy(),
+            base_quaternion_xyzw=r.base_quaternion_xyzw.copy(),
+            rpy_rad=rpy,
+            rot_world_from_base=rot,
+            base_velocity_world=r.base_velocity_world.copy(),
+            base_velocity_yaw=rot_yaw_t @ r.base_velocity_world,
+            angular_velocity_world=r.base_angular_velocity_world.copy(),
+            angular_velocity_base=rot.T @ r.base_angular_velocity_world,
+            joint_angles_rad=r.joint_angles.copy(),
+            foot_positions_base=feet_base,
+            foot_positions_world=r.base_position_world + feet_base @ rot.T,
+            foot_contacts=r.foot_contacts.copy(),
+            ground_height_m=self._ground_height_m,
+        )
+
+    def _observation(self, rng) -> dict:
+        ctrl = self.controller
+        s = ctrl.sensors
+        p = self._proprio
+        p[0] = ctrl.com_height_m
+        p[1:3] = s.rpy_rad[:2]
+        p[3:6] = ctrl.velocity_yaw
+        p[6:8] = s.gyro_base_radps[:2]
+        p[8:20] = ctrl.foot_positions_base.reshape(12)
+        p[20:24] = s.foot_contacts
+        p[24:28] = ctrl.gait.phase_observation()
+        p[28:48] = self._previous_action
+        obs = {"proprio": p.copy()}
+        r = self.robot
+        for cam in self.cameras:
+            obs[cam.name] = np.asarray(
+                cam.observe(self.client, r.base_position_world, r.base_quaternion_xyzw, rng),
+                dtype=np.float32)
+        for key, value in self.task.extra_observation(self._state).items():
+            obs[key] = np.asarray(value, dtype=np.float32)
+        return obs
+
+    def _info(self, done: bool) -> dict:
+        state = self._state
+        pos = state.base_position_world
+        return {
+            "base_position": pos.copy(),
+            "distance_travelled_m": float(np.linalg.norm(pos[:2] - self._start_xy)),
+            "success": bool(self.task.success(state)),
+            "time_s": self._time_s,
+        }
+
+    def robot_state(self) -> RobotState:
+        """The ground-truth state at the end of the last step (for tests, oracles, videos)."""
+        return self._state
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self.robot is None:
+            return None
+        cfg = self.config
+        target = self.robot.base_position_world.copy()
+        view = pybullet.computeViewMatrixFromYawPitchRoll(
+            target, 1.6, 45.0, -25.0, 0.0, 2, physicsClientId=self.client)
+        proj = pybullet.computeProjectionMatrixFOV(
+            60.0, cfg.render_width_px / cfg.render_height_px, 0.05, 30.0)
+        _, _, rgba, _, _ = pybullet.getCameraImage(
+            cfg.render_width_px, cfg.render_height_px, view, proj,
+            renderer=pybullet.ER_TINY_RENDERER, physicsClientId=self.client)
+        return np.asarray(rgba, dtype=np.uint8).reshape(
+            cfg.render_height_px, cfg.render_width_px, 4)[:, :, :3]
+
+    def close(self) -> None:
+        if self.client is not None and self.client >= 0:
+            try:
+                pybullet.disconnect(physicsClientId=self.client)
+            except pybullet.error:
+                pass
+            self.client = -1
+        super().close()

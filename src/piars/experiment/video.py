@@ -1,0 +1,92 @@
+"""Write a video of a policy (or action 0) from an environment's tracking camera.
+
+    python -m piars.experiment.video --env piars/FlatGround-v0 --seconds 10 --out walk.mp4
+
+MP4 goes through imageio-ffmpeg; if that is missing (or the name ends in .gif) a GIF is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from piars.errors import ConfigError
+
+
+def write_video(frames: Sequence[np.ndarray], path: str | Path, fps: float) -> Path:
+    """Write RGB uint8 frames (H, W, 3); returns the path written (GIF if MP4 is impossible)."""
+    import imageio.v2 as imageio
+
+    if not frames:
+        raise ConfigError("video: no frames to write")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix.lower() != ".gif":
+        try:
+            # Even sizes for the H.264 encoder; macro_block_size=1 keeps the frames as they are.
+            with imageio.get_writer(path, fps=fps, codec="libx264", quality=7,
+                                    macro_block_size=1, pixelformat="yuv420p") as writer:
+                for frame in frames:
+                    h, w = frame.shape[0] // 2 * 2, frame.shape[1] // 2 * 2
+                    writer.append_data(np.ascontiguousarray(frame[:h, :w, :3]))
+            return path
+        except (ImportError, RuntimeError, ValueError) as exc:  # no ffmpeg backend
+            print(f"video: MP4 unavailable ({exc}); writing a GIF instead", file=sys.stderr)
+            path = path.with_suffix(".gif")
+    imageio.mimsave(path, [f[:, :, :3] for f in frames], duration=1.0 / fps, loop=0)
+    return path
+
+
+def record(env_id: str, seconds: float, out: str | Path, seed: int = 0,
+           policy: Callable[[dict], np.ndarray] | None = None, **env_kwargs) -> Path:
+    """Roll out `policy` (default: action 0) for up to `seconds` and write the video."""
+    import gymnasium
+
+    import piars  # noqa: F401  (registers the environments)
+
+    if not seconds > 0:
+        raise ConfigError(f"--seconds must be > 0, got {seconds}")
+    if env_id not in gymnasium.registry:
+        known = ", ".join(k for k in gymnasium.registry if k.startswith("piars/"))
+        raise ConfigError(f"--env must be a registered environment ({known}), got {env_id!r}")
+    env = gymnasium.make(env_id, render_mode="rgb_array", **env_kwargs)
+    base = env.unwrapped
+    dt = float(getattr(getattr(base, "config", None), "policy_dt_s", 0.05))
+    obs, _ = env.reset(seed=seed)
+    frames = [env.render()]
+    zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    for _ in range(int(round(seconds / dt))):
+        action = zero if policy is None else policy(obs)
+        obs, _, terminated, truncated, info = env.step(action)
+        frames.append(env.render())
+        if terminated or truncated:
+            print(f"video: episode ended after {info.get('time_s', 0):.2f} s: "
+                  f"{info.get('termination_reason')}", file=sys.stderr)
+            break
+    env.close()
+    return write_video(frames, out, fps=1.0 / dt)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="Write a video of an environment rollout.")
+    parser.add_argument("--env", default="piars/FlatGround-v0")
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--out", default="walk.mp4")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    try:
+        kwargs = {"time_limit_s": args.seconds + 1.0} if args.env == "piars/FlatGround-v0" else {}
+        path = record(args.env, args.seconds, args.out, seed=args.seed, **kwargs)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,203 @@
+"""The locomotion controller: every command dimension does what it says, on flat ground.
+
+Rollouts run without dynamics randomisation (the walking test in test_flat_ground.py has it) and
+are measured from ground truth: a scene that records the toes every physics step.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pybullet
+import pytest
+
+from piars.envs.control.controller import (
+    ACTION_HIGH,
+    ACTION_LOW,
+    ACTION_NAMES,
+    NOMINAL_FOOTHOLDS_XY,
+    decode_action,
+)
+from piars.envs.locomotion_env import LocomotionEnv, LocomotionEnvConfig
+from piars.envs.randomization import DynamicsRandomization
+from piars.envs.robot import kinematics
+from piars.envs.robot.laikago import TOE_LINK_IDS
+from piars.envs.scene import FlatScene
+from piars.envs.task import ForwardTask
+from piars.errors import ConfigError
+
+
+class RecordingScene(FlatScene):
+    """Flat ground that records base and toes every 2 ms and can push the base."""
+
+    def __init__(self, push_force_n=None, push_start_s=0.0, push_duration_s=0.0):
+        super().__init__()
+        self.env = None
+        self.push_force_n = push_force_n
+        self.push_start_s = push_start_s
+        self.push_duration_s = push_duration_s
+        self.samples = []
+
+    def update(self, client, time_s):
+        robot = self.env.robot
+        if self.push_force_n is not None and (
+                self.push_start_s <= time_s < self.push_start_s + self.push_duration_s):
+            pybullet.applyExternalForce(robot.body_id, -1, self.push_force_n, [0, 0, 0],
+                                        pybullet.LINK_FRAME, physicsClientId=client)
+        if int(round(time_s * 1000)) % 2:
+            return
+        toes = pybullet.getLinkStates(robot.body_id, list(TOE_LINK_IDS), physicsClientId=client)
+        pos, quat = pybullet.getBasePositionAndOrientation(robot.body_id, physicsClientId=client)
+        contacts = [bool(pybullet.getContactPoints(robot.body_id, linkIndexA=link,
+                                                   physicsClientId=client))
+                    for link in TOE_LINK_IDS]
+        self.samples.append((time_s, np.array(pos), np.array(quat),
+                             np.array([t[4] for t in toes]), np.array(contacts)))
+
+
+@functools.cache
+def rollout(action_items: tuple, seconds: float = 5.0, push=None):
+    action = np.zeros(20)
+    for index, value in action_items:
+        action[index] = value
+    scene = RecordingScene(*(push or ()))
+    env = LocomotionEnv(scene, ForwardTask(), config=LocomotionEnvConfig(
+        time_limit_s=seconds, randomization=DynamicsRandomization.off()))
+    scene.env = env
+    env.reset(seed=0)
+    states = []
+    while True:
+        _, _, terminated, truncated, info = env.step(action)
+        states.append(env.robot_state())
+        if terminated or truncated:
+            break
+    env.close()
+    return info, states, scene.samples
+
+
+def _late(states, fraction=0.4):
+    return states[int(len(states) * fraction):]
+
+
+def test_action_decoding_ranges_and_errors():
+    np.testing.assert_allclose(decode_action(-np.ones(20)), ACTION_LOW)
+    np.testing.assert_allclose(decode_action(np.ones(20)), ACTION_HIGH)
+    mid = decode_action(np.zeros(20))
+    assert mid[16] == pytest.approx(0.445) and mid[19] == 0.0
+    assert ACTION_NAMES[16] == "com_height" and ACTION_NAMES[12] == "swing_height_FR"
+    bad = np.zeros(20)
+    bad[19] = np.nan
+    with pytest.raises(ConfigError, match=r"action\[19\] \(twist\)"):
+        decode_action(bad)
+    bad[19] = 1.5
+    with pytest.raises(ValueError, match="twist"):
+        decode_action(bad)
+    with pytest.raises(ConfigError, match="shape"):
+        decode_action(np.zeros(19))
+
+
+def test_com_height_command():
+    low = np.mean([s.base_position_world[2] for s in _late(rollout(((16, -1.0),))[1])])
+    high = np.mean([s.base_position_world[2] for s in _late(rollout(((16, 1.0),))[1])])
+    assert high - low >= 0.035
+    assert abs(low - 0.42) < 0.015 and abs(high - 0.47) < 0.015
+
+
+def test_twist_command():
+    info, states, _ = rollout(((19, 1.0),), seconds=6.0)
+    assert info["termination_reason"] == "time_limit"
+    late = _late(states, 0.3)
+    t = np.array([s.time_s for s in late])
+    yaw = np.unwrap([s.yaw_rad for s in late])
+    rate = np.polyfit(t, yaw, 1)[0]
+    assert abs(rate - 0.2) <= 0.05
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_pitch_command(sign):
+    info, states, _ = rollout(((18, sign),))
+    assert info["termination_reason"] == "time_limit"
+    pitch = np.mean([s.rpy_rad[1] for s in _late(states)])
+    assert abs(pitch - 0.2 * sign) <= 0.05
+
+
+def _touchdowns_yaw(samples, t_min=1.5, min_flight_s=0.08):
+    """Ground-truth toe positions at each touchdown (after a real swing), per leg, in the
+    yaw-aligned frame at the base (the frame the footholds are commanded in)."""
+    found = {leg: [] for leg in range(4)}
+    last_contact_s = np.zeros(4)
+    for (_, _, _, _, c0), (t, pos, quat, toes, c1) in zip(samples, samples[1:], strict=False):
+        yaw = pybullet.getEulerFromQuaternion(quat)[2]
+        rot = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+        for leg in np.flatnonzero(c1 & ~c0):
+            # A stance foot that flickers out of contact for a moment is not a new foothold.
+            if t >= t_min and t - last_contact_s[leg] >= min_flight_s:
+                found[leg].append(rot.T @ (toes[leg] - pos))
+        last_contact_s[c1] = t
+    return {leg: np.array(v) for leg, v in found.items()}
+
+
+def _mean_touchdown_xy(action_items):
+    info, _, samples = rollout(action_items)
+    assert info["termination_reason"] == "time_limit"
+    touchdowns = _touchdowns_yaw(samples)
+    assert all(len(v) >= 4 for v in touchdowns.values())
+    return np.array([touchdowns[leg][:, :2].mean(axis=0) for leg in range(4)])
+
+
+def test_foothold_offsets_move_footholds():
+    nominal = _mean_touchdown_xy(())
+    # At action 0 the feet aim 2.5 cm ahead of nominal.
+    np.testing.assert_allclose(nominal - NOMINAL_FOOTHOLDS_XY, [[0.025, 0.0]] * 4, atol=0.02)
+    forward = _mean_touchdown_xy(tuple((3 * leg, 1.0) for leg in range(4)))
+    np.testing.assert_allclose(forward[:, 0] - nominal[:, 0], 0.075, atol=0.02)
+    backward = _mean_touchdown_xy(tuple((3 * leg, -1.0) for leg in range(4)))
+    np.testing.assert_allclose(backward[:, 0] - nominal[:, 0], -0.075, atol=0.02)
+    left = _mean_touchdown_xy(tuple((3 * leg + 1, 1.0) for leg in range(4)))
+    np.testing.assert_allclose(left[:, 1] - nominal[:, 1], 0.05, atol=0.02)
+
+
+def _mean_apex_above_liftoff(samples, t_min=1.5):
+    """Mean over swings of the toe's highest point above its lift-off height (world z)."""
+    apexes = []
+    for leg in range(4):
+        z = np.array([s[3][leg, 2] for s in samples if s[0] >= t_min])
+        contact = np.array([s[4][leg] for s in samples if s[0] >= t_min])
+        start = None
+        for i in range(1, len(z)):
+            if contact[i - 1] and not contact[i]:
+                start = i
+            elif start is not None and contact[i] and not contact[i - 1]:
+                apexes.append(z[start:i].max() - z[start - 1])
+                start = None
+    return float(np.mean(apexes))
+
+
+def test_swing_height_command_changes_apex():
+    low = _mean_apex_above_liftoff(rollout(tuple((12 + leg, -1.0) for leg in range(4)))[2])
+    high = _mean_apex_above_liftoff(rollout(tuple((12 + leg, 1.0) for leg in range(4)))[2])
+    assert high - low > 0.03  # commanded 0.05 m apart
+    assert 0.03 < low < 0.08 and 0.07 < high < 0.13
+
+
+def test_lateral_push_is_recovered():
+    # 150 N sideways on the base for 0.1 s (15 N s: +0.6 m/s for the 25.6 kg robot) at t = 2 s.
+    push = ((0.0, 150.0, 0.0), 2.0, 0.1)
+    info, states, _ = rollout((), seconds=6.0, push=push)
+    assert info["termination_reason"] == "time_limit"
+    during = [s for s in states if 2.0 <= s.time_s <= 2.4]
+    assert max(s.base_velocity_world[1] for s in during) > 0.3  # the push did push
+    after = [s for s in states if s.time_s >= 4.5]
+    assert max(abs(s.base_velocity_yaw[1]) for s in after) < 0.2
+    assert np.mean([s.base_velocity_world[0] for s in after]) > 0.15  # walking on
+    assert max(abs(s.rpy_rad[0]) for s in after) < 0.1
+
+
+def test_nominal_swing_foot_lands_level():
+    _, states, _ = rollout(())
+    feet = np.array([s.foot_positions_base for s in _late(states)])
+    # Stance feet stay under the hips: the nominal footholds' lateral positions.
+    np.testing.assert_allclose(np.median(feet[:, :, 1], axis=0), NOMINAL_FOOTHOLDS_XY[:, 1],
+                               atol=0.03)
+    assert kinematics.NUM_LEGS == 4
