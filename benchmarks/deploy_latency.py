@@ -1,0 +1,162 @@
+"""Per-step compute time of a deployed policy on one core with 640x480 depth frames.
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/deploy_latency.py [--run-dir RUN_DIR] [--steps N]
+
+Frames: raw 640x480 renders of both simulated cameras with the sensor-noise model (about 1 % of
+pixels dropped at random plus edge dropout, so the holes are spread over the whole frame, as on a
+RealSense), recorded from the simulator (`piars.deploy.SimRobot`) on the easy stepping stones.
+Without --run-dir a one-iteration PI-ARS run is made in a temporary folder: the time does not
+depend on the weights. Printed, in ms per control step (both cameras and the network):
+
+- exported, OpenCV in-paint: `ExportedPolicy` (the training-exact split: cv2 NS in-painting on
+  the robot, then the TorchScript module); the deployment path;
+- exported, torch only: the TorchScript module alone on the raw frames (its own hole filling);
+- TorchScript on hole-free frames: the module when the frames have no holes;
+- training-time path: process_depth + the engine's normaliser + the network (the reference);
+- cv2 in-painting of one raw frame, and process_depth of one frame;
+- a real-time `ControlLoop` at 20 Hz on the replayed frames (overruns, p99).
+The goal is at most 5 ms per step, so the 20 Hz loop keeps its rate with room to spare.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np
+import torch
+
+ENV_ID = "piars/EasySteppingStones-v0"
+
+
+def make_tiny_run(run_dir: Path) -> Path:
+    from piars.algos.pi import PIConfig
+    from piars.algos.piars import PIARSTrainer, ReplayConfig
+    from piars.config import (
+        ARSConfig,
+        BackendConfig,
+        Config,
+        EnvConfig,
+        EvalConfig,
+        PolicyConfig,
+        TrainConfig,
+    )
+
+    cfg = Config(
+        algo="piars", seed=0,
+        env=EnvConfig(id=ENV_ID, kwargs={"time_limit_s": 1.0}, max_episode_steps=3),
+        policy=PolicyConfig(name="visual", kwargs={"init": "torch"}),
+        ars=ARSConfig(variant="V2-t", num_directions=1, top_directions=1,
+                      noise_table_size=300_000, record_fraction=1.0),
+        eval=EvalConfig(every=100, episodes=0), backend=BackendConfig(name="serial", workers=1),
+        train=TrainConfig(max_iterations=1, progress=False),
+        extra={"pi": PIConfig(batch_size=4, k=1), "replay": ReplayConfig(capacity_steps=50)})
+    with PIARSTrainer(cfg, run_dir) as trainer:
+        trainer.train()
+    return run_dir
+
+
+def timed(fn, items, steps: int) -> np.ndarray:
+    for item in items[:3]:
+        fn(item)  # warm-up: TorchScript optimises on the first calls
+    out = np.empty(steps)
+    for i in range(steps):
+        item = items[i % len(items)]
+        t0 = time.perf_counter()
+        fn(item)
+        out[i] = time.perf_counter() - t0
+    return out * 1e3
+
+
+def row(name: str, ms: np.ndarray) -> str:
+    return (f"{name:<40}{ms.mean():>8.2f}{np.percentile(ms, 50):>8.2f}"
+            f"{np.percentile(ms, 99):>8.2f}{ms.max():>8.2f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--run-dir", help="a run folder (default: a fresh one-iteration run)")
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--frames", type=int, default=6, help="distinct recorded readings")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+
+    from piars.deploy import (
+        ControlLoop,
+        ExportedPolicy,
+        LogRecorder,
+        ReplayRobot,
+        SimRobot,
+        TrainingTimePolicy,
+    )
+    from piars.envs.depth import DepthRange, process_depth
+    from piars.experiment.export import export_policy, inpaint_full_size, load_trained_policy
+
+    tmp = tempfile.TemporaryDirectory()
+    run_dir = Path(args.run_dir) if args.run_dir else make_tiny_run(Path(tmp.name) / "run")
+    trained = load_trained_policy(run_dir)
+    exported = export_policy(run_dir, Path(tmp.name) / "policy.pt")["torchscript"]
+
+    robot = SimRobot(trained.env_id if args.run_dir else ENV_ID, seed=1,
+                     env_kwargs={"time_limit_s": 10.0})
+    reference = TrainingTimePolicy(trained)
+    recorder = LogRecorder(robot.policy_dt_s)
+    with robot:
+        ControlLoop(robot, reference, realtime=False, on_step=recorder).run(max_steps=args.frames)
+    readings = recorder.readings
+    holes = np.mean([(r.depth_front_m == 0).mean() for r in readings])
+
+    policy = ExportedPolicy(exported)
+    torch_only = ExportedPolicy(exported, opencv_inpaint=False)
+    module = policy.module
+    front_range = DepthRange(*policy.ranges["depth_front"])
+    clean = [(torch.from_numpy(inpaint_full_size(r.depth_front_m, *policy.ranges["depth_front"])),
+              torch.from_numpy(inpaint_full_size(r.depth_rear_m, *policy.ranges["depth_rear"])),
+              torch.from_numpy(r.proprio)) for r in readings]
+
+    def clean_step(item):
+        with torch.inference_mode():
+            module(*item)
+
+    def inpaint_one(r):
+        inpaint_full_size(r.depth_front_m, *policy.ranges["depth_front"])
+
+    results = [
+        ("exported, OpenCV in-paint (deploy path)", timed(policy, readings, args.steps)),
+        ("exported, torch only (raw frames)", timed(torch_only, readings, args.steps // 4)),
+        ("TorchScript on hole-free frames", timed(clean_step, clean, args.steps)),
+        ("training-time path (reference)", timed(reference, readings, args.steps)),
+        ("cv2 NS in-paint, one 640x480 frame", timed(inpaint_one, readings, args.steps)),
+        ("process_depth, one 640x480 frame",
+         timed(lambda r: process_depth(r.depth_front_m, front_range), readings, args.steps)),
+    ]
+    print(f"torch {torch.__version__}, 1 thread; frames {readings[0].depth_front_m.shape}, "
+          f"{holes:.1%} of front pixels missing; load average {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} cores")
+    print(f"{'ms per step':<40}{'mean':>8}{'p50':>8}{'p99':>8}{'max':>8}")
+    for name, ms in results:
+        print(row(name, ms))
+
+    replay = ReplayRobot(recorder.arrays())
+    loop_steps = max(len(readings), 1)
+    stats_all = []
+    for _ in range(max(args.steps // (loop_steps * 4), 1)):
+        stats_all.append(ControlLoop(replay, policy, rate_hz=20.0).run())
+    steps = sum(s.steps for s in stats_all)
+    overruns = sum(s.overruns for s in stats_all)
+    p99 = max(s.step_ms["p99"] for s in stats_all)
+    print(f"real-time loop at 20 Hz on the replayed frames: {steps} steps, {overruns} overruns, "
+          f"worst p99 step {p99:.2f} ms")
+    tmp.cleanup()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,126 @@
+"""Policies the control loop can call: reading -> command.
+
+- `ExportedPolicy`: the file `piars export` writes. By default the robot side in-paints each raw
+  frame with OpenCV first (`piars.experiment.export.inpaint_full_size`, the training code), and
+  the TorchScript module does the rest (clip, area down-sampling, normalisation, networks): the
+  split that reproduces training to 1e-5. ``opencv_inpaint=False`` runs the module alone on the
+  raw frames (no OpenCV on the robot; its torch hole filling differs from NS inside holes).
+- `TrainingTimePolicy`: the run folder's policy exactly as the training rollouts ran it
+  (process_depth on each frame, the engine's normaliser, the network), the reference.
+
+Both keep the frame stack (oldest first) for policies trained on stacked frames: each step's
+frame goes through the depth pipeline once and joins the stack, which starts full of the
+first frame, as in the simulator.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from piars.deploy.robot import SensorReading
+from piars.errors import ConfigError
+
+
+class _FrameStacks:
+    def __init__(self, size: int) -> None:
+        self.size = max(int(size), 1)
+        self.front: deque = deque(maxlen=self.size)
+        self.rear: deque = deque(maxlen=self.size)
+
+    def reset(self) -> None:
+        self.front.clear()
+        self.rear.clear()
+
+    def push(self, front: Any, rear: Any) -> None:
+        for stack, frame in ((self.front, front), (self.rear, rear)):
+            while len(stack) < self.size - 1:
+                stack.append(frame)
+            stack.append(frame)
+
+
+class ExportedPolicy:
+    """Callable(reading) -> command (20,) float32 from an exported TorchScript file."""
+
+    def __init__(self, path: Path | str, opencv_inpaint: bool = True,
+                 torch_threads: int | None = 1) -> None:
+        from piars.experiment.export import load_exported
+
+        if torch_threads is not None:
+            torch.set_num_threads(int(torch_threads))
+        self.module, self.metadata = load_exported(path)
+        cams = self.metadata.get("cameras", {})
+        try:
+            self.ranges = {k: (float(cams[k]["near_m"]), float(cams[k]["far_m"]))
+                           for k in ("depth_front", "depth_rear")}
+        except KeyError:
+            raise ConfigError(f"exported policy {str(path)!r}: metadata lacks the camera "
+                              "ranges (re-export it)") from None
+        self.frame_stack = int(cams["depth_front"].get("frame_stack", 1))
+        self.opencv_inpaint = bool(opencv_inpaint)
+        self.policy_dt_s = float(self.metadata.get("policy_dt_s", 0.05))
+        self._stacks = _FrameStacks(self.frame_stack)
+
+    def reset(self) -> None:
+        self._stacks.reset()
+
+    def _raw(self, reading: SensorReading) -> tuple[torch.Tensor, torch.Tensor]:
+        front, rear = reading.depth_front_m, reading.depth_rear_m
+        if self.opencv_inpaint:
+            from piars.experiment.export import inpaint_full_size
+
+            front = inpaint_full_size(front, *self.ranges["depth_front"])
+            rear = inpaint_full_size(rear, *self.ranges["depth_rear"])
+        return (torch.from_numpy(np.ascontiguousarray(front, dtype=np.float32)),
+                torch.from_numpy(np.ascontiguousarray(rear, dtype=np.float32)))
+
+    @torch.inference_mode()
+    def __call__(self, reading: SensorReading) -> np.ndarray:
+        front, rear = self._raw(reading)
+        proprio = torch.from_numpy(np.ascontiguousarray(reading.proprio, dtype=np.float32))
+        goal = None if reading.goal is None else torch.from_numpy(
+            np.ascontiguousarray(reading.goal, dtype=np.float32))
+        if self.frame_stack == 1:
+            return self.module(front, rear, proprio, goal).numpy()
+        f, r = self.module.preprocess(front, rear)
+        self._stacks.push(f, r)
+        return self.module.act_processed(torch.stack(list(self._stacks.front)),
+                                         torch.stack(list(self._stacks.rear)), proprio,
+                                         goal).numpy()
+
+
+class TrainingTimePolicy:
+    """Callable(reading) -> command with the training code path (the reference)."""
+
+    def __init__(self, trained: Any) -> None:
+        from piars.envs.depth import DepthRange
+
+        self.trained = trained
+        cams = trained.camera_configs
+        self.ranges = {k: DepthRange(c.near_m, c.far_m) for k, c in cams.items()}
+        self.frame_stack = max([c.frame_stack for c in cams.values()] or [1])
+        self._stacks = _FrameStacks(self.frame_stack)
+
+    def reset(self) -> None:
+        self._stacks.reset()
+
+    def observation(self, reading: SensorReading) -> dict[str, np.ndarray]:
+        from piars.envs.depth import process_depth
+
+        front = process_depth(reading.depth_front_m, self.ranges["depth_front"])
+        rear = process_depth(reading.depth_rear_m, self.ranges["depth_rear"])
+        if self.frame_stack > 1:
+            self._stacks.push(front, rear)
+            front, rear = np.stack(self._stacks.front), np.stack(self._stacks.rear)
+        obs = {"depth_front": front, "depth_rear": rear,
+               "proprio": np.asarray(reading.proprio, np.float32)}
+        if reading.goal is not None:
+            obs["goal"] = np.asarray(reading.goal, np.float32)
+        return obs
+
+    def __call__(self, reading: SensorReading) -> np.ndarray:
+        return np.asarray(self.trained.act(self.observation(reading)), np.float32)

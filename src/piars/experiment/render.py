@@ -1,0 +1,201 @@
+"""A video of a run folder's policy:
+
+    piars render RUN_DIR [--out PATH] [--seconds S] [--task ID] [--seed S]
+
+One rollout of the latest checkpoint's policy (as in `piars eval`), filmed by a camera that
+tracks the robot, with both depth images the policy sees inset at the top (front camera left,
+belly camera right; near = white, far = black, each tile stretched to its own depth range) and
+the commanded footholds drawn: for each leg
+(FR red, FL green, RR blue, RL yellow) the landing target the controller is steering that foot
+to, a filled dot while the leg swings and a ring while it stands. MP4 by default
+(``RUN_DIR/videos/rollout.mp4``), GIF when the name ends in .gif or ffmpeg is missing
+(`piars.experiment.video.write_video`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from piars.errors import ConfigError
+
+LEG_COLORS_RGB = ((230, 40, 40), (40, 200, 40), (40, 90, 240), (240, 210, 30))
+TRACK_DISTANCE_M = 1.6
+TRACK_YAW_DEG = 45.0
+TRACK_PITCH_DEG = -25.0
+INSET_SCALE = 4
+
+
+class TrackingCamera:
+    """A pybullet camera looking at the robot base, with the projection of world points."""
+
+    def __init__(self, width_px: int = 480, height_px: int = 360, fov_deg: float = 60.0) -> None:
+        self.width_px = int(width_px)
+        self.height_px = int(height_px)
+        self.fov_deg = float(fov_deg)
+
+    def matrices(self, target_world: np.ndarray, client: int) -> tuple[list, list]:
+        import pybullet
+
+        view = pybullet.computeViewMatrixFromYawPitchRoll(
+            [float(v) for v in target_world], TRACK_DISTANCE_M, TRACK_YAW_DEG, TRACK_PITCH_DEG,
+            0.0, 2, physicsClientId=client)
+        proj = pybullet.computeProjectionMatrixFOV(
+            self.fov_deg, self.width_px / self.height_px, 0.05, 30.0)
+        return view, proj
+
+    def render(self, target_world: np.ndarray, client: int) -> tuple[np.ndarray, np.ndarray]:
+        """(RGB image, the 4x4 world -> clip matrix)."""
+        import pybullet
+
+        view, proj = self.matrices(target_world, client)
+        _, _, rgba, _, _ = pybullet.getCameraImage(
+            self.width_px, self.height_px, view, proj, renderer=pybullet.ER_TINY_RENDERER,
+            flags=pybullet.ER_NO_SEGMENTATION_MASK, physicsClientId=client)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(self.height_px, self.width_px, 4)[..., :3]
+        # pybullet gives column-major matrices
+        clip_from_world = (np.asarray(proj).reshape(4, 4).T @ np.asarray(view).reshape(4, 4).T)
+        return np.ascontiguousarray(rgb), clip_from_world
+
+    def project(self, clip_from_world: np.ndarray, points_world: np.ndarray) -> np.ndarray:
+        """(N, 3) world points -> (N, 2) pixel coordinates (x right, y down); NaN behind."""
+        p = np.c_[np.asarray(points_world, float), np.ones(len(points_world))] @ clip_from_world.T
+        w = p[:, 3:4]
+        ndc = np.where(w > 1e-6, p[:, :2] / np.where(w > 1e-6, w, 1.0), np.nan)
+        return np.c_[(ndc[:, 0] + 1.0) * 0.5 * self.width_px,
+                     (1.0 - ndc[:, 1]) * 0.5 * self.height_px]
+
+
+def commanded_footholds_world(env: Any) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (4, 3) of the controller's landing targets, and which legs swing."""
+    from piars.envs.control.gait import LegState
+    from piars.envs.robot.laikago import TOE_RADIUS_M
+
+    ctrl = env.controller
+    robot = env.robot
+    yaw = float(robot.rpy()[2])
+    c, s = math.cos(yaw), math.sin(yaw)
+    xy = ctrl.landing_xy @ np.array([[c, s], [-s, c]])  # yaw frame -> world, row vectors
+    base = robot.base_position_world
+    z = base[2] - ctrl.com_height_m + TOE_RADIUS_M + ctrl.landing_dz
+    points = np.c_[base[0] + xy[:, 0], base[1] + xy[:, 1], z]
+    swinging = np.asarray(ctrl.gait.leg_states) == LegState.SWING
+    return points, swinging
+
+
+def depth_inset(image_m: np.ndarray) -> np.ndarray:
+    """A (24, 32) depth image (the newest frame of a stack) as an enlarged grey RGB tile."""
+    frame = np.asarray(image_m, dtype=np.float32)
+    if frame.ndim == 3:
+        frame = frame[-1]
+    # Stretched to the tile's own range: the belly camera sees only 0.3-0.6 m of its 3 m.
+    near = float(np.min(frame))
+    span = max(float(np.max(frame)) - near, 1e-3)
+    grey = (255.0 * (1.0 - np.clip((frame - near) / span, 0.0, 1.0))).astype(np.uint8)
+    tile = np.repeat(np.repeat(grey, INSET_SCALE, axis=0), INSET_SCALE, axis=1)
+    return np.stack([tile] * 3, axis=-1)
+
+
+def compose_frame(view_rgb: np.ndarray, insets: list[tuple[str, np.ndarray]],
+                  footholds_px: np.ndarray | None, swinging: np.ndarray | None,
+                  caption: str = "") -> np.ndarray:
+    """The tracking view with the footholds drawn, depth tiles in the top corners, a caption."""
+    import cv2
+
+    frame = view_rgb.copy()
+    if footholds_px is not None:
+        for leg, (x, y) in enumerate(footholds_px):
+            if not (np.isfinite(x) and np.isfinite(y)):
+                continue
+            centre = (int(round(x)), int(round(y)))
+            filled = bool(swinging[leg]) if swinging is not None else True
+            cv2.circle(frame, centre, 6, LEG_COLORS_RGB[leg], -1 if filled else 2,
+                       lineType=cv2.LINE_AA)
+    h, w = frame.shape[:2]
+    for i, (label, tile) in enumerate(insets):
+        th, tw = tile.shape[:2]
+        if th + 14 > h or tw > w // 2:
+            continue
+        x0 = 4 if i == 0 else w - tw - 4
+        frame[4:4 + th, x0:x0 + tw] = tile
+        cv2.rectangle(frame, (x0 - 1, 3), (x0 + tw, 4 + th), (255, 255, 255), 1)
+        cv2.putText(frame, label, (x0, 4 + th + 11), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
+                    (255, 255, 255), 1, cv2.LINE_AA)
+    if caption:
+        cv2.putText(frame, caption, (6, h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255),
+                    1, cv2.LINE_AA)
+    return frame
+
+
+def render_run(run_dir: Path | str, out: Path | str | None = None, seconds: float = 10.0,
+               task: str | None = None, seed: int = 0) -> Path:
+    from piars.experiment.evaluate import check_compatible, task_env_args
+    from piars.experiment.export import load_trained_policy
+    from piars.experiment.video import write_video
+    from piars.runtime.rollout import make_env
+
+    if not seconds > 0:
+        raise ConfigError(f"--seconds: must be > 0, got {seconds}")
+    trained = load_trained_policy(run_dir)
+    env_id, kwargs, max_steps = task_env_args(
+        trained, task, seconds + 1.0 if (task or trained.env_id).startswith("piars/") else None)
+    env = make_env(env_id, kwargs, max_steps)
+    try:
+        check_compatible(trained, env, env_id)
+        base = env.unwrapped
+        if not hasattr(base, "controller") or not hasattr(base, "client"):
+            raise ConfigError(f"--task {env_id!r}: piars render films piars locomotion tasks")
+        cameras = [cam.name for cam in getattr(base, "cameras", ())]
+        camera = TrackingCamera(base.config.render_width_px, base.config.render_height_px)
+        dt = float(base.config.policy_dt_s)
+        obs, info = env.reset(seed=seed)
+        frames = []
+        total = 0.0
+        for step in range(int(round(seconds / dt)) + 1):
+            rgb, clip_from_world = camera.render(base.robot.base_position_world, base.client)
+            points, swinging = commanded_footholds_world(base)
+            insets = [(key, depth_inset(obs[key])) for key in cameras if key in obs]
+            caption = (f"{env_id}  t={step * dt:5.2f} s  return={total:6.3f}  "
+                       f"distance={info.get('distance_travelled_m', 0.0):5.2f} m")
+            frames.append(compose_frame(rgb, insets, camera.project(clip_from_world, points),
+                                        swinging, caption))
+            if step * dt >= seconds:
+                break
+            obs, reward, terminated, truncated, info = env.step(trained.act(obs))
+            total += float(reward)
+            if terminated or truncated:
+                rgb, clip_from_world = camera.render(base.robot.base_position_world, base.client)
+                frames.append(compose_frame(rgb, [], None, None,
+                                            f"{env_id}: {info.get('termination_reason')} after "
+                                            f"{info.get('time_s', 0.0):.2f} s"))
+                print(f"render: episode ended after {info.get('time_s', 0.0):.2f} s: "
+                      f"{info.get('termination_reason')}", file=sys.stderr)
+                break
+    finally:
+        env.close()
+    out = Path(out) if out is not None else Path(run_dir) / "videos" / "rollout.mp4"
+    return write_video(frames, out, fps=1.0 / dt)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "render", help="a video of a run's policy with its depth images and footholds",
+        description="Film one rollout of RUN_DIR's latest policy from a tracking camera, with "
+                    "both depth images inset and the commanded footholds drawn.")
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--out", metavar="PATH",
+                   help="video file, .mp4 or .gif (default RUN_DIR/videos/rollout.mp4)")
+    p.add_argument("--seconds", type=float, default=10.0, metavar="S")
+    p.add_argument("--task", metavar="ID", help="environment id (default: the training task)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="environment seed")
+    p.set_defaults(func=cmd_render)
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    print(render_run(args.run_dir, args.out, args.seconds, args.task, args.seed))
+    return 0

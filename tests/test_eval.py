@@ -1,0 +1,128 @@
+"""piars eval and piars render on a tiny PI-ARS run folder."""
+
+import json
+
+import numpy as np
+import pytest
+
+from piars.algos.pi import PIConfig
+from piars.algos.piars import PIARSTrainer, ReplayConfig
+from piars.cli import main
+from piars.config import (
+    ARSConfig,
+    BackendConfig,
+    Config,
+    EnvConfig,
+    EvalConfig,
+    PolicyConfig,
+    TrainConfig,
+)
+from piars.experiment.evaluate import episode_seeds, evaluate_run
+from piars.experiment.render import LEG_COLORS_RGB, TrackingCamera, compose_frame, render_run
+from piars.runtime.rollout import RolloutSpec
+
+ENV_ID = "piars/EasySteppingStones-v0"
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    """(run folder, the engine's own unperturbed return for the first eval seed)."""
+    run_dir = tmp_path_factory.mktemp("eval") / "run"
+    cfg = Config(
+        algo="piars", seed=4,
+        env=EnvConfig(id=ENV_ID, kwargs={"time_limit_s": 0.3}, max_episode_steps=4),
+        policy=PolicyConfig(name="visual", kwargs={"init": "torch"}),
+        ars=ARSConfig(variant="V2-t", num_directions=1, top_directions=1, step_size=0.05,
+                      noise_std=0.05, noise_table_size=300_000, record_fraction=1.0),
+        eval=EvalConfig(every=100, episodes=0), backend=BackendConfig(name="serial", workers=1),
+        train=TrainConfig(max_iterations=1, progress=False),
+        extra={"pi": PIConfig(batch_size=4, k=1), "replay": ReplayConfig(capacity_steps=50)})
+    with PIARSTrainer(cfg, run_dir) as trainer:
+        trainer.train()
+        seed = episode_seeds(0, 1)[0]
+        (engine,) = trainer.backend.run(trainer._broadcast(),
+                                        [RolloutSpec(0, 0, -1, seed, train=False)])
+    return run_dir, engine.raw_return
+
+
+def test_eval_writes_json_and_matches_the_training_rollouts(trained_run):
+    run_dir, engine_return = trained_run
+    summary = evaluate_run(run_dir, episodes=2, seed=0)
+    data = json.loads((run_dir / "eval.json").read_text())
+    assert data["task"] == ENV_ID and data["episodes"] == 2 and data["iteration"] == 1
+    returns = np.array([r["episode_return"] for r in data["results"]])
+    # the first episode is the engine's own unperturbed rollout from the same seed
+    assert returns[0] == pytest.approx(engine_return, abs=1e-9)
+    assert data["return_mean"] == pytest.approx(returns.mean())
+    assert data["return_sem"] == pytest.approx(returns.std(ddof=1) / np.sqrt(2))
+    assert sum(data["termination_counts"].values()) == 2
+    assert 0.0 <= data["success_rate"] <= 1.0
+    assert all(r["distance_m"] >= 0.0 for r in data["results"])
+    # horizon 4 steps of the training config, shorter than the 0.3 s time limit (6 steps)
+    assert data["termination_counts"] == {"max_episode_steps": 2}
+    assert summary.table().startswith(ENV_ID)
+    again = evaluate_run(run_dir, episodes=2, seed=0, write=False)
+    assert [r.episode_return for r in again.results] == list(returns)
+
+
+def test_eval_cli_on_another_task(trained_run, capsys):
+    run_dir, _ = trained_run
+    code = main(["eval", str(run_dir), "--task", "piars/FourStoneCourse-v0", "--episodes", "1",
+                 "--time-limit-s", "0.2", "--seed", "3"])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "success rate" in out and "time_limit" in out
+    data = json.loads((run_dir / "eval-piars_FourStoneCourse-v0.json").read_text())
+    assert data["task"] == "piars/FourStoneCourse-v0"
+    assert data["termination_counts"] == {"time_limit": 1}
+    assert data["results"][0]["steps"] == 4
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--episodes", "0"], "--episodes"),
+    (["--task", "piars/Nope-v0"], "env.id"),
+    (["--task", "piars/MovingPlatforms-v0"], "observation"),  # 3-frame stacks: incompatible
+    (["--time-limit-s", "-1"], "--time-limit-s"),
+])
+def test_eval_cli_errors(trained_run, capsys, args, message):
+    run_dir, _ = trained_run
+    assert main(["eval", str(run_dir), *args]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_render_writes_a_video(trained_run, tmp_path):
+    import imageio.v2 as imageio
+
+    run_dir, _ = trained_run
+    path = render_run(run_dir, tmp_path / "walk.gif", seconds=0.2)
+    frames = imageio.mimread(path)
+    assert len(frames) >= 4 and frames[0].shape[:2] == (360, 480)
+    assert main(["render", str(run_dir), "--seconds", "0.1"]) == 0
+    assert (run_dir / "videos").is_dir() and any((run_dir / "videos").iterdir())
+
+
+def test_compose_frame_draws_footholds_and_insets():
+    view = np.zeros((120, 200, 3), np.uint8)
+    inset = np.full((24, 32, 3), 200, np.uint8)
+    points = np.array([[100.0, 80.0], [150.0, 80.0], [np.nan, 0.0], [50.0, 100.0]])
+    frame = compose_frame(view, [("front", inset), ("rear", inset)], points,
+                          np.array([True, False, True, True]))
+    assert tuple(frame[80, 100]) == LEG_COLORS_RGB[0]          # swinging leg: filled dot
+    assert tuple(frame[80, 150]) == (0, 0, 0)                  # standing leg: a ring
+    assert tuple(frame[80, 150 + 6]) != (0, 0, 0)
+    assert tuple(frame[10, 10]) == (200, 200, 200)             # front inset, top left
+    assert tuple(frame[10, 200 - 10]) == (200, 200, 200)       # rear inset, top right
+
+
+def test_tracking_camera_projects_its_target_to_the_centre():
+    import pybullet
+
+    client = pybullet.connect(pybullet.DIRECT)
+    try:
+        camera = TrackingCamera(160, 120)
+        target = np.array([1.0, 2.0, 0.5])
+        _, clip_from_world = camera.render(target, client)
+        (x, y), = camera.project(clip_from_world, target[None])
+        assert x == pytest.approx(80.0, abs=0.5) and y == pytest.approx(60.0, abs=0.5)
+    finally:
+        pybullet.disconnect(client)

@@ -1,0 +1,195 @@
+"""piars export: the TorchScript file reproduces the training-time policy on raw robot frames.
+
+A tiny PI-ARS run (one iteration on the easy stepping stones) gives a real run folder; the
+simulator, seen as a robot with 640x480 depth cameras, records a short log driven by the
+training-time policy; the log is replayed through the exported file.
+"""
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from piars.algos.pi import PIConfig
+from piars.algos.piars import PIARSTrainer, ReplayConfig
+from piars.cli import main
+from piars.config import (
+    ARSConfig,
+    BackendConfig,
+    Config,
+    EnvConfig,
+    EvalConfig,
+    PolicyConfig,
+    TrainConfig,
+)
+from piars.deploy import (
+    ControlLoop,
+    ExportedPolicy,
+    LogRecorder,
+    ReplayRobot,
+    SimRobot,
+    TrainingTimePolicy,
+)
+from piars.envs.depth import DepthRange, process_depth
+from piars.errors import ConfigError
+from piars.experiment.export import (
+    DepthPipeline,
+    area_resize,
+    export_policy,
+    inpaint_full_size,
+    load_exported,
+    load_trained_policy,
+)
+
+ENV_ID = "piars/EasySteppingStones-v0"
+
+
+def make_run(run_dir, env_id=ENV_ID):
+    cfg = Config(
+        algo="piars", seed=3,
+        env=EnvConfig(id=env_id, kwargs={"time_limit_s": 1.0}, max_episode_steps=3),
+        # PyTorch's initialisation: every layer random, so the images move the command.
+        policy=PolicyConfig(name="visual", kwargs={"init": "torch"}),
+        ars=ARSConfig(variant="V2-t", num_directions=1, top_directions=1, step_size=0.05,
+                      noise_std=0.05, noise_table_size=300_000, record_fraction=1.0),
+        eval=EvalConfig(every=100, episodes=0), backend=BackendConfig(name="serial", workers=1),
+        train=TrainConfig(max_iterations=1, progress=False),
+        extra={"pi": PIConfig(batch_size=4, k=1), "replay": ReplayConfig(capacity_steps=50)})
+    with PIARSTrainer(cfg, run_dir) as trainer:
+        trainer.train()
+    return run_dir
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    return make_run(tmp_path_factory.mktemp("export") / "run")
+
+
+@pytest.fixture(scope="module")
+def recorded(run_dir, tmp_path_factory):
+    """A 4-step log of raw 640x480 frames, driven by the training-time policy."""
+    trained = load_trained_policy(run_dir)
+    robot = SimRobot(ENV_ID, seed=5, env_kwargs={"time_limit_s": 1.0})
+    recorder = LogRecorder(robot.policy_dt_s)
+    with robot:
+        stats = ControlLoop(robot, TrainingTimePolicy(trained), realtime=False,
+                            on_step=recorder).run(max_steps=4)
+    assert stats.steps == 4
+    return recorder.save(tmp_path_factory.mktemp("log") / "log.npz"), trained
+
+
+def test_recorded_frames_are_full_size_and_have_holes(recorded):
+    log = ReplayRobot(recorded[0]).log
+    assert log["depth_front_m"].shape == (4, 480, 640)
+    assert log["depth_rear_m"].shape == (4, 480, 640)
+    # the sensor-noise model drops pixels, so the in-painting is exercised
+    assert (log["depth_front_m"] == 0).mean() > 0.001
+    assert (log["depth_rear_m"] == 0).mean() > 0.001
+
+
+def test_export_matches_training_policy_on_recorded_frames(recorded, run_dir, tmp_path):
+    path, trained = recorded
+    out = tmp_path / "policy.pt"
+    assert main(["export", str(run_dir), "--out", str(out)]) == 0
+    replay = ReplayRobot(path)
+    stats = ControlLoop(replay, ExportedPolicy(out), realtime=False).run()
+    assert stats.steps == 4 and stats.stopped_by == "log_end"
+    sent, recorded_commands = replay.sent_commands, replay.recorded_commands
+    assert np.abs(sent - recorded_commands).max() <= 1e-5
+    # the commands are not constant, so the match is not trivial
+    assert np.abs(np.diff(recorded_commands, axis=0)).max() > 1e-2
+    # and the depth images matter: other frames give another command
+    module, _ = load_exported(out)
+    front = torch.from_numpy(inpaint_full_size(replay.log["depth_front_m"][0], 0.2, 3.0))
+    rear = torch.from_numpy(inpaint_full_size(replay.log["depth_rear_m"][0], 0.25, 3.0))
+    proprio = torch.from_numpy(replay.log["proprio"][0])
+    a = module(front, rear, proprio).numpy()
+    b = module(front.flip(0), rear, proprio).numpy()
+    assert np.abs(a - recorded_commands[0]).max() <= 1e-5
+    assert np.abs(a - b).max() > 1e-4
+
+
+def test_export_metadata_and_default_path(run_dir):
+    result = export_policy(run_dir)
+    assert result["torchscript"] == run_dir / "export" / "policy.pt"
+    _, meta = load_exported(result["torchscript"])
+    assert meta["env_id"] == ENV_ID
+    assert meta["cameras"]["depth_front"]["near_m"] == pytest.approx(0.2)
+    assert meta["cameras"]["depth_rear"]["near_m"] == pytest.approx(0.25)
+    assert len(meta["action_names"]) == 20 and meta["policy_dt_s"] == pytest.approx(0.05)
+
+
+def test_torch_pipeline_matches_opencv_on_hole_free_frames():
+    rng = np.random.default_rng(0)
+    pipeline = torch.jit.script(DepthPipeline(0.2, 3.0))
+    for height, width in ((480, 640), (48, 64), (75, 100), (24, 32)):
+        smooth = cv2.resize(rng.uniform(0.25, 3.5, (6, 8)).astype(np.float32), (width, height),
+                            interpolation=cv2.INTER_CUBIC)
+        raw = np.clip(smooth, 0.25, 3.5)  # beyond far_m: clipped by both
+        expected = process_depth(raw, DepthRange(0.2, 3.0))
+        got = pipeline(torch.from_numpy(raw)).numpy()
+        assert got.shape == (24, 32)
+        assert np.abs(got - expected).max() <= 1e-5, (height, width)
+
+
+def test_area_resize_matches_cv2_inter_area_on_non_integer_factors():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(0.0, 1.0, (480, 848)).astype(np.float32)  # a D435 mode, 26.5 px per column
+    expected = cv2.resize(x, (32, 24), interpolation=cv2.INTER_AREA)
+    assert np.abs(area_resize(torch.from_numpy(x), 24, 32).numpy() - expected).max() <= 1e-5
+
+
+def test_torch_fill_stays_in_range_and_near_opencv():
+    rng = np.random.default_rng(2)
+    smooth = cv2.resize(rng.uniform(0.5, 2.5, (6, 8)).astype(np.float32), (640, 480),
+                        interpolation=cv2.INTER_CUBIC)
+    raw = smooth.copy()
+    raw[rng.random(raw.shape) < 0.02] = 0.0
+    raw[100:160, 300:380] = np.nan
+    raw[400:420, 10:30] = np.inf
+    raw[0:5, :] = 0.1  # nearer than near_m: missing
+    expected = process_depth(raw, DepthRange(0.2, 3.0))
+    got = torch.jit.script(DepthPipeline(0.2, 3.0))(torch.from_numpy(raw)).numpy()
+    assert np.all(np.isfinite(got)) and got.min() >= 0.2 and got.max() <= 3.0
+    # a different fill rule inside holes, but on smooth depth both fill with nearby values
+    assert np.abs(got - expected).max() < 0.1
+    assert np.abs(got - expected).mean() < 0.005
+
+
+def test_all_missing_frame_reads_far():
+    pipeline = DepthPipeline(0.2, 3.0)
+    out = pipeline(torch.zeros(48, 64))
+    assert torch.equal(out, torch.full((24, 32), 3.0))
+    stack = pipeline(torch.full((3, 48, 64), float("nan")))
+    assert stack.shape == (3, 24, 32) and bool((stack == 3.0).all())
+
+
+def test_export_errors(tmp_path, capsys):
+    assert main(["export", str(tmp_path / "nope")]) == 2
+    assert "not a run folder" in capsys.readouterr().err
+    with pytest.raises(ConfigError):
+        DepthPipeline(0.5, 0.2)
+    with pytest.raises(ConfigError):
+        load_exported(tmp_path / "missing.pt")
+
+
+def test_export_of_a_frame_stack_policy_matches_on_odd_sized_frames(tmp_path):
+    """Moving platforms: 3-frame stacks kept by the runtime; 80x60 frames (2.5x down-sampling)."""
+    run_dir = make_run(tmp_path / "run", env_id="piars/MovingPlatforms-v0")
+    trained = load_trained_policy(run_dir)
+    assert trained.observation_space["depth_front"].shape == (3, 24, 32)
+    robot = SimRobot("piars/MovingPlatforms-v0", seed=6, raw_size_px=(80, 60),
+                     env_kwargs={"time_limit_s": 1.0})
+    recorder = LogRecorder(robot.policy_dt_s)
+    with robot:
+        ControlLoop(robot, TrainingTimePolicy(trained), realtime=False,
+                    on_step=recorder).run(max_steps=4)
+    out = export_policy(run_dir, tmp_path / "stack.pt")["torchscript"]
+    replay = ReplayRobot(recorder.arrays())
+    policy = ExportedPolicy(out)
+    ControlLoop(replay, policy, realtime=False).run()
+    assert np.abs(replay.sent_commands - replay.recorded_commands).max() <= 1e-5
+    # a second run starts a fresh stack (the loop resets the policy), so it repeats the first
+    first = replay.sent_commands.copy()
+    ControlLoop(replay, policy, realtime=False).run()
+    np.testing.assert_array_equal(replay.sent_commands, first)
