@@ -1,0 +1,31 @@
+# PI-ARS on uneven stepping stones at a scale one 2-core machine runs (the `quick` preset).
+# 8 antithetic directions per iteration (16 episodes), the top 4 in the step; every rollout
+# feeds the replay buffer; 2 PI steps per iteration. Episodes end at 10 s (200 policy steps).
+algo: piars
+seed: 0
+env:
+  id: piars/UnevenSteppingStones-v0
+  kwargs: {time_limit_s: 10.0}
+  max_episode_steps: 200
+policy:
+  name: visual
+ars:
+  variant: V2-t
+  num_directions: 8
+  top_directions: 4
+  step_size: 0.02
+  noise_std: 0.02
+  noise_table_size: 2000000
+  record_fraction: 1.0
+pi:
+  k: 5
+  batch_size: 256
+  steps_per_iteration: 2
+replay:
+  capacity_steps: 20000
+eval:
+  every: 2
+  episodes: 4
+train:
+  max_episodes: 800
+  checkpoint_every: 5

@@ -1,0 +1,215 @@
+"""Simulated depth cameras modelled on the paper's robot (SPEC 3, docs/TASKS.md).
+
+Two cameras ride on the Laikago base:
+
+- ``depth_front``: an Intel D435 (87 x 58 deg field of view) on the front face of the chassis,
+  pitched down 45 deg for the locomotion tasks (it sees the ground from about 0.4 m to 1.7 m ahead
+  of the base at the nominal height) and 8 deg for navigation (its optical axis meets the floor
+  about 3 m ahead of the camera);
+- ``depth_rear``: an Intel L515 (70 x 55 deg) under the belly, looking straight down at the feet,
+  its 70 deg (image width) along the robot's length.
+
+Each frame is rendered with PyBullet's CPU renderer (``ER_TINY_RENDERER``, works in DIRECT mode) at
+64x48, linearised from the non-linear depth buffer to planar depth in metres, given sensor noise,
+and sent through :func:`piars.envs.depth.process_depth`, the same function the robot uses on its
+640x480 frames. 64x48 is the lowest resolution at which the in-painting and the INTER_AREA 2x2
+averaging still do what they do on the robot (a hole of one rendered pixel is a quarter of an
+output pixel); the render costs about 1 ms with the low-poly meshes (measurements.md).
+
+Camera frame: the optical axis is the base x axis turned down by ``pitch_down_rad`` about the base
+y axis; image up is the base z axis turned the same way, then both turned by ``roll_rad`` about
+the optical axis. The front camera has no roll (image right is the base -y axis); the belly camera
+(pitch 90 deg, roll -90 deg) has image up = robot-left and image right = robot-forward, like the
+reference's cameras.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet
+
+from piars.envs.depth import (
+    OUTPUT_HEIGHT_PX,
+    OUTPUT_WIDTH_PX,
+    DepthNoiseParams,
+    DepthRange,
+    add_sensor_noise,
+    process_depth,
+)
+from piars.errors import ConfigError
+
+# The renderer's far plane lies beyond the camera's range so that "nothing within range" can be
+# told apart from a surface at the far limit: those pixels go missing, as on a RealSense.
+_RENDER_FAR_FACTOR = 2.0
+
+
+@dataclass(frozen=True)
+class DepthCameraConfig:
+    """One depth camera: optics, range, mount on the base, render resolution, frame stacking."""
+
+    name: str
+    horizontal_fov_deg: float
+    vertical_fov_deg: float
+    near_m: float
+    far_m: float
+    mount_position_base_m: tuple[float, float, float]
+    pitch_down_rad: float
+    roll_rad: float = 0.0  # about the optical axis, applied after the pitch
+    render_width_px: int = 64
+    render_height_px: int = 48
+    frame_stack: int = 1
+    noise: DepthNoiseParams = field(default_factory=DepthNoiseParams)
+
+    def __post_init__(self) -> None:
+        for name in ("horizontal_fov_deg", "vertical_fov_deg"):
+            if not 0.0 < getattr(self, name) < 170.0:
+                raise ConfigError(
+                    f"DepthCameraConfig.{name}: must be in (0, 170) deg, got {getattr(self, name)}")
+        DepthRange(self.near_m, self.far_m)  # validates the range
+        if self.render_width_px < OUTPUT_WIDTH_PX or self.render_height_px < OUTPUT_HEIGHT_PX:
+            raise ConfigError(
+                f"DepthCameraConfig.render_width_px/render_height_px: must be at least "
+                f"{OUTPUT_WIDTH_PX}x{OUTPUT_HEIGHT_PX}, got "
+                f"{self.render_width_px}x{self.render_height_px}")
+        if self.frame_stack < 1:
+            raise ConfigError(
+                f"DepthCameraConfig.frame_stack: must be >= 1, got {self.frame_stack}")
+        if len(self.mount_position_base_m) != 3:
+            raise ConfigError(
+                "DepthCameraConfig.mount_position_base_m: must be (x, y, z) in metres")
+
+
+# The mounts (base frame, metres). The chassis spans x in [-0.30, 0.28] and z in [-0.11, 0.08]:
+# the D435 sits just in front of its front face, the L515 just below its belly.
+FRONT_MOUNT_POSITION_BASE_M = (0.29, 0.0, -0.03)
+BELLY_MOUNT_POSITION_BASE_M = (0.0, 0.0, -0.12)
+FRONT_PITCH_LOCOMOTION_RAD = math.radians(45.0)
+FRONT_PITCH_NAVIGATION_RAD = math.radians(8.0)
+
+
+def d435_front_config(pitch_down_rad: float = FRONT_PITCH_LOCOMOTION_RAD, far_m: float = 3.0,
+                      frame_stack: int = 1, noise: DepthNoiseParams | None = None
+                      ) -> DepthCameraConfig:
+    """The front camera: D435 field of view 87 x 58 deg, minimum range 0.2 m."""
+    return DepthCameraConfig(
+        name="depth_front", horizontal_fov_deg=87.0, vertical_fov_deg=58.0, near_m=0.2,
+        far_m=far_m, mount_position_base_m=FRONT_MOUNT_POSITION_BASE_M,
+        pitch_down_rad=pitch_down_rad, frame_stack=frame_stack,
+        noise=DepthNoiseParams() if noise is None else noise)
+
+
+def l515_belly_config(frame_stack: int = 1, noise: DepthNoiseParams | None = None
+                      ) -> DepthCameraConfig:
+    """The belly camera: L515 field of view 70 x 55 deg, minimum range 0.25 m, looking down.
+
+    The L515 is a lidar: its error grows much more slowly with depth than a stereo camera's.
+    """
+    return DepthCameraConfig(
+        name="depth_rear", horizontal_fov_deg=70.0, vertical_fov_deg=55.0, near_m=0.25,
+        far_m=3.0, mount_position_base_m=BELLY_MOUNT_POSITION_BASE_M,
+        pitch_down_rad=math.pi / 2.0, roll_rad=-math.pi / 2.0, frame_stack=frame_stack,
+        noise=(DepthNoiseParams(std_base_m=0.003, std_quadratic_per_m=0.001,
+                                edge_dropout_probability=0.1) if noise is None else noise))
+
+
+def projection_matrix(horizontal_fov_deg: float, vertical_fov_deg: float, near_m: float,
+                      far_m: float) -> list[float]:
+    """OpenGL perspective matrix (column-major, as PyBullet wants it) with separate fields of view.
+
+    ``computeProjectionMatrixFOV`` ties the horizontal field of view to the aspect ratio of the
+    image; the D435's 87 x 58 deg does not match 4:3 pixels, so the matrix is built directly.
+    """
+    fx = 1.0 / math.tan(math.radians(horizontal_fov_deg) / 2.0)
+    fy = 1.0 / math.tan(math.radians(vertical_fov_deg) / 2.0)
+    a = (far_m + near_m) / (near_m - far_m)
+    b = 2.0 * far_m * near_m / (near_m - far_m)
+    return [fx, 0.0, 0.0, 0.0, 0.0, fy, 0.0, 0.0, 0.0, 0.0, a, -1.0, 0.0, 0.0, b, 0.0]
+
+
+def linearise_depth_buffer(z_buffer: np.ndarray, near_m: float, far_m: float) -> np.ndarray:
+    """Window-space depth in [0, 1] -> planar depth along the optical axis, metres (float32)."""
+    z = np.asarray(z_buffer, dtype=np.float32)
+    return (far_m * near_m / (far_m - (far_m - near_m) * z)).astype(np.float32, copy=False)
+
+
+class DepthCamera:
+    """A depth camera fixed to the robot base; ``observe`` returns the policy's image."""
+
+    def __init__(self, config: DepthCameraConfig) -> None:
+        self.config = config
+        self.name = config.name
+        self.depth_range = DepthRange(config.near_m, config.far_m)
+        self._render_far_m = config.far_m * _RENDER_FAR_FACTOR
+        self._projection = projection_matrix(config.horizontal_fov_deg, config.vertical_fov_deg,
+                                             config.near_m, self._render_far_m)
+        p = config.pitch_down_rad
+        self._mount_base = np.asarray(config.mount_position_base_m, dtype=np.float64)
+        forward = np.array([math.cos(p), 0.0, -math.sin(p)])
+        up = np.array([math.sin(p), 0.0, math.cos(p)])
+        r = config.roll_rad
+        self._forward_base = forward
+        self._up_base = up * math.cos(r) + np.cross(forward, up) * math.sin(r)
+        self._frames: deque[np.ndarray] = deque(maxlen=config.frame_stack)
+        if config.frame_stack == 1:
+            self.output_shape: tuple[int, ...] = (OUTPUT_HEIGHT_PX, OUTPUT_WIDTH_PX)
+        else:
+            self.output_shape = (config.frame_stack, OUTPUT_HEIGHT_PX, OUTPUT_WIDTH_PX)
+
+    def pose_world(self, base_position_world, base_orientation_quat_xyzw
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Camera position, optical-axis direction and image-up direction in the world frame."""
+        rotation = np.asarray(pybullet.getMatrixFromQuaternion(base_orientation_quat_xyzw),
+                              dtype=np.float64).reshape(3, 3)
+        eye = np.asarray(base_position_world, dtype=np.float64) + rotation @ self._mount_base
+        return eye, rotation @ self._forward_base, rotation @ self._up_base
+
+    def render_depth_m(self, client: int, base_position_world, base_orientation_quat_xyzw
+                       ) -> np.ndarray:
+        """Raw planar depth (render_height_px, render_width_px) float32 metres, before the pipeline.
+
+        Pixels that see nothing within twice the far range read as the render far plane.
+        """
+        eye, forward, up = self.pose_world(base_position_world, base_orientation_quat_xyzw)
+        view = pybullet.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist())
+        width, height = self.config.render_width_px, self.config.render_height_px
+        _, _, _, z_buffer, _ = pybullet.getCameraImage(
+            width, height, viewMatrix=view, projectionMatrix=self._projection,
+            renderer=pybullet.ER_TINY_RENDERER, flags=pybullet.ER_NO_SEGMENTATION_MASK,
+            shadow=0, physicsClientId=client)
+        # Row-major (height, width): reshaping to (width, height) is the reference's bug.
+        z_buffer = np.asarray(z_buffer, dtype=np.float32).reshape(height, width)
+        return linearise_depth_buffer(z_buffer, self.config.near_m, self._render_far_m)
+
+    def reset(self) -> None:
+        """Forgets the frame stack; the next observation repeats its first frame."""
+        self._frames.clear()
+
+    def process(self, raw_depth_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Noise then the shared pipeline: one (24, 32) frame."""
+        noisy = add_sensor_noise(raw_depth_m, rng, self.config.noise, self.depth_range)
+        return process_depth(noisy, self.depth_range)
+
+    def observe(self, client: int, base_position_world, base_orientation_quat_xyzw,
+                rng: np.random.Generator) -> np.ndarray:
+        """Renders, adds noise, runs the pipeline and stacks: ``output_shape`` float32 metres."""
+        frame = self.process(
+            self.render_depth_m(client, base_position_world, base_orientation_quat_xyzw), rng)
+        if not self._frames:
+            for _ in range(self.config.frame_stack - 1):
+                self._frames.append(frame)
+        self._frames.append(frame)
+        if self.config.frame_stack == 1:
+            return frame
+        return np.stack(self._frames, axis=0)  # oldest first
+
+
+def default_cameras(navigation: bool = False, frame_stack: int = 1) -> tuple[DepthCamera, ...]:
+    """The paper's pair: the D435 in front (pitched for the task) and the L515 under the belly."""
+    front = d435_front_config(
+        pitch_down_rad=FRONT_PITCH_NAVIGATION_RAD if navigation else FRONT_PITCH_LOCOMOTION_RAD,
+        far_m=6.0 if navigation else 3.0, frame_stack=frame_stack)
+    return DepthCamera(front), DepthCamera(l515_belly_config(frame_stack=frame_stack))

@@ -1,0 +1,136 @@
+"""Depth cameras: linear planar depth, (H, W) orientation, mounts, frame stacking."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pybullet
+import pytest
+
+from piars.envs.depth import NO_NOISE
+from piars.envs.sensors.cameras import (
+    BELLY_MOUNT_POSITION_BASE_M,
+    FRONT_MOUNT_POSITION_BASE_M,
+    DepthCamera,
+    d435_front_config,
+    default_cameras,
+    l515_belly_config,
+    linearise_depth_buffer,
+)
+from piars.errors import ConfigError
+
+LEVEL = (0.0, 0.0, 0.0, 1.0)
+
+
+@pytest.fixture
+def client():
+    c = pybullet.connect(pybullet.DIRECT)
+    shape = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[20, 20, 0.5],
+                                          physicsClientId=c)
+    visual = pybullet.createVisualShape(pybullet.GEOM_BOX, halfExtents=[20, 20, 0.5],
+                                        physicsClientId=c)
+    pybullet.createMultiBody(0, shape, visual, [0, 0, -0.5], physicsClientId=c)
+    yield c
+    pybullet.disconnect(physicsClientId=c)
+
+
+def _add_box(client, centre, half):
+    shape = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half,
+                                          physicsClientId=client)
+    visual = pybullet.createVisualShape(pybullet.GEOM_BOX, halfExtents=half,
+                                        physicsClientId=client)
+    pybullet.createMultiBody(0, shape, visual, centre, physicsClientId=client)
+
+
+def test_linearisation_inverts_the_perspective_depth_buffer():
+    near, far = 0.2, 6.0
+    z_m = np.array([0.2, 0.5, 1.0, 3.0, 6.0])
+    ndc = (far + near) / (far - near) - 2.0 * far * near / ((far - near) * z_m)
+    window = 0.5 * (ndc + 1.0)
+    np.testing.assert_allclose(linearise_depth_buffer(window, near, far), z_m, rtol=1e-5)
+
+
+def test_belly_camera_sees_planar_depth_equal_to_its_height(client):
+    camera = DepthCamera(replace(l515_belly_config(), noise=NO_NOISE))
+    base_height = 0.45
+    raw = camera.render_depth_m(client, [1.0, 2.0, base_height], LEVEL)
+    assert raw.shape == (48, 64) and raw.dtype == np.float32
+    expected = base_height + BELLY_MOUNT_POSITION_BASE_M[2]
+    # Planar (z) depth of a plane facing the camera is the same in every pixel.
+    np.testing.assert_allclose(raw, expected, atol=2e-3)
+
+
+def test_front_camera_axis_depth_rows_and_columns(client):
+    camera = DepthCamera(replace(d435_front_config(), noise=NO_NOISE))
+    pitch = camera.config.pitch_down_rad
+    base = np.array([0.0, 0.0, 0.45])
+    height = base[2] + FRONT_MOUNT_POSITION_BASE_M[2]
+    raw = camera.render_depth_m(client, base, LEVEL)
+    centre = raw[23:25, 31:33].mean()
+    assert abs(centre - height / math.sin(pitch)) < 0.02
+    # Image rows run top (far, ahead) to bottom (near): the (H, W) layout, not (W, H).
+    column = raw[:, 32]
+    assert np.all(np.diff(column) < 0)
+    # A box on the robot's right shows up in the right half of the image.
+    eye = base + FRONT_MOUNT_POSITION_BASE_M
+    _add_box(client, [eye[0] + height / math.tan(pitch), -0.4, 0.1], [0.1, 0.1, 0.1])
+    with_box = camera.render_depth_m(client, base, LEVEL)
+    changed = np.abs(with_box - raw) > 0.02
+    assert changed[:, 32:].sum() > 10 and changed[:, :32].sum() == 0
+
+
+def test_yawing_the_base_turns_the_view(client):
+    camera = DepthCamera(replace(d435_front_config(), noise=NO_NOISE))
+    plane = camera.render_depth_m(client, [0, 0, 0.45], LEVEL)
+    _add_box(client, [1.0, 0.0, 0.2], [0.2, 0.2, 0.2])
+    facing = camera.render_depth_m(client, [0, 0, 0.45], LEVEL)
+    away = camera.render_depth_m(client, [0, 0, 0.45],
+                                 pybullet.getQuaternionFromEuler([0, 0, math.pi]))
+    assert (facing < plane - 0.1).sum() > 50
+    np.testing.assert_allclose(away, plane, atol=1e-4)
+
+
+def test_observe_runs_the_pipeline_and_stacks_frames(client):
+    front, belly = default_cameras(frame_stack=3)
+    assert front.name == "depth_front" and belly.name == "depth_rear"
+    assert belly.output_shape == (3, 24, 32)
+    rng = np.random.default_rng(0)
+    first = belly.observe(client, [0, 0, 0.45], LEVEL, rng)
+    assert first.shape == (3, 24, 32) and first.dtype == np.float32
+    np.testing.assert_array_equal(first[0], first[2])  # repeated first frame
+    second = belly.observe(client, [0, 0, 0.60], LEVEL, rng)
+    np.testing.assert_array_equal(second[1], first[2])  # oldest first
+    assert abs(second[2].mean() - 0.48) < 0.01 and abs(second[1].mean() - 0.33) < 0.01
+    belly.reset()
+    third = belly.observe(client, [0, 0, 0.60], LEVEL, rng)
+    assert abs(third[0].mean() - 0.48) < 0.01
+    single = DepthCamera(d435_front_config()).observe(client, [0, 0, 0.45], LEVEL, rng)
+    assert single.shape == (24, 32) and np.isfinite(single).all()
+    assert single.min() >= 0.2 and single.max() <= 3.0
+
+
+def test_navigation_front_camera_looks_about_three_metres_ahead(client):
+    front, _ = default_cameras(navigation=True)
+    front = DepthCamera(replace(front.config, noise=NO_NOISE))
+    height = 0.45 + FRONT_MOUNT_POSITION_BASE_M[2]
+    ahead_m = height / math.tan(front.config.pitch_down_rad)
+    assert 2.5 < ahead_m < 3.5
+    assert front.config.far_m > ahead_m
+
+
+def test_bad_camera_config_raises():
+    with pytest.raises(ConfigError, match="horizontal_fov_deg"):
+        replace(d435_front_config(), horizontal_fov_deg=0.0)
+    with pytest.raises(ConfigError, match="render_width_px"):
+        replace(d435_front_config(), render_width_px=16)
+    with pytest.raises(ConfigError, match="frame_stack"):
+        replace(d435_front_config(), frame_stack=0)
+
+
+def test_belly_image_right_is_robot_forward(client):
+    camera = DepthCamera(replace(l515_belly_config(), noise=NO_NOISE))
+    plane = camera.render_depth_m(client, [0, 0, 0.45], LEVEL)
+    _add_box(client, [0.15, 0.0, 0.05], [0.03, 0.03, 0.05])  # ahead of the camera, centred
+    changed = np.abs(camera.render_depth_m(client, [0, 0, 0.45], LEVEL) - plane) > 0.02
+    rows, cols = np.nonzero(changed)
+    assert cols.size > 0 and cols.min() > 40 and abs(rows.mean() - 23.5) < 3

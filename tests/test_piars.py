@@ -1,0 +1,208 @@
+"""PI-ARS and end-to-end ARS on the engine: what each iteration changes, and exact resume."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from piars.algos.pi import PIConfig
+from piars.algos.piars import EndToEndARSTrainer, PIARSTrainer, ReplayConfig
+from piars.config import ARSConfig, BackendConfig, Config, EnvConfig, EvalConfig, TrainConfig
+from piars.config import PolicyConfig as EnginePolicyConfig
+from piars.errors import ConfigError
+
+ENV_ID = "piars_test/MovingBar-v0"
+H, W = 8, 10
+
+
+class MovingBarEnv(gym.Env):
+    """Two small depth cameras watch a bar that moves one pixel per step; the reward is
+    highest when the first action tracks the bar's column (so the images matter)."""
+
+    def __init__(self):
+        image = gym.spaces.Box(0.0, 3.0, (H, W), np.float32)
+        self.observation_space = gym.spaces.Dict({
+            "depth_front": image, "depth_rear": image,
+            "proprio": gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)})
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def _obs(self):
+        front = np.ones((H, W), np.float32)
+        front[:, self.column] = 2.0
+        rear = np.ones((H, W), np.float32)
+        rear[self.column % H, :] = 2.0
+        proprio = np.array([self.speed, self.t / 10.0, 0.5], np.float32)
+        return {"depth_front": front, "depth_rear": rear, "proprio": proprio}
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.column = int(self.np_random.integers(0, W))
+        self.speed = float(self.np_random.choice([-1, 1]))
+        self.t = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        target = 2.0 * self.column / (W - 1) - 1.0
+        reward = 1.0 - abs(float(action[0]) - target)
+        self.column = int(self.column + self.speed) % W
+        self.t += 1
+        return self._obs(), reward, False, False, {}
+
+
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point=MovingBarEnv)
+
+
+def config(algo="piars", iterations=3, record_fraction=1.0, env_id=ENV_ID, horizon=12, **pi):
+    pi_config = PIConfig(**{"batch_size": 16, "k": 3, **pi})
+    return Config(
+        algo=algo, seed=11,
+        env=EnvConfig(id=env_id, max_episode_steps=horizon),
+        policy=EnginePolicyConfig(name="visual", kwargs={"latent_dim": 16, "camera_features": 8,
+                                                          "head_hidden": [8, 8]}),
+        ars=ARSConfig(variant="V2-t", num_directions=3, top_directions=2, step_size=0.05,
+                      noise_std=0.05, noise_table_size=200_000, record_fraction=record_fraction),
+        eval=EvalConfig(every=100, episodes=0),
+        backend=BackendConfig(name="serial", workers=1),
+        train=TrainConfig(max_iterations=iterations, progress=False),
+        extra={"pi": pi_config, "replay": ReplayConfig(capacity_steps=500)},
+    )
+
+
+def params(module):
+    return {n: p.detach().clone() for n, p in module.named_parameters()}
+
+
+def test_piars_iteration_updates_head_by_ars_and_encoder_by_pi():
+    with PIARSTrainer(config()) as trainer:
+        head_names = [n for n, _ in trainer.policy.named_parameters() if n.startswith("head.")]
+        assert trainer.flat.names == head_names
+        assert trainer.flat.size == sum(p.numel() for p in trainer.policy.head.parameters())
+        assert not trainer.policy.encoder.normalize  # the engine normalises (V2-t)
+        before = params(trainer.policy)
+        row = trainer.step()
+        after = params(trainer.policy)
+        # 6 rollouts recorded, 13 observations each; 2 PI steps on phi.
+        assert row["replay_episodes_added"] == 6
+        assert trainer.replay.num_steps == 6 * 13
+        assert trainer.pi.num_steps == 2
+        assert {"pi/infonce", "pi/reward", "pi_s"} <= set(row)
+        assert any(not torch.equal(before[n], after[n]) for n in head_names)
+        for name in before:
+            if name.startswith("encoder."):
+                assert not torch.equal(before[name], after[name]), name
+        # The next iteration's rollouts use the encoder PI just trained (the one current at
+        # the start of that iteration), and PI changes it again after them.
+        trained = {n: v.copy() for n, v in trainer.broadcast_policy_state().items()}
+        trainer.step()
+        worker = trainer.backend.worker.policy.state_dict()
+        for name, value in trained.items():
+            if name.startswith("encoder."):
+                np.testing.assert_array_equal(worker[name].numpy(), value)
+        assert not np.array_equal(trainer.broadcast_policy_state()["encoder.projection.weight"],
+                                  trained["encoder.projection.weight"])
+        assert trainer.pi.num_steps == 4
+
+
+def test_pi_batches_use_the_engine_normalisation():
+    with PIARSTrainer(config()) as trainer:
+        trainer.step()
+        snapshot = trainer.normalizer.snapshot()
+        raw = trainer.replay.sample(4, np.random.default_rng(0))["obs"]
+        ours = trainer._normalize(raw)
+        expected = snapshot(raw)
+        for key in ours:
+            np.testing.assert_allclose(ours[key], expected[key], rtol=1e-6, atol=1e-6)
+        assert not np.allclose(ours["proprio"], raw["proprio"])
+
+
+def test_end_to_end_ars_searches_every_parameter_without_pi():
+    with EndToEndARSTrainer(config(algo="ars_e2e")) as trainer:
+        total = sum(p.numel() for p in trainer.policy.parameters())
+        assert trainer.flat.size == total
+        before = params(trainer.policy)
+        row = trainer.step()
+        after = params(trainer.policy)
+        assert not any(key.startswith("pi") for key in row)
+        changed = [n for n in before if not torch.equal(before[n], after[n])]
+        assert any(n.startswith("encoder.cnns") for n in changed)
+        assert any(n.startswith("head.") for n in changed)
+
+
+def test_resume_repeats_an_uninterrupted_run_exactly(tmp_path):
+    with PIARSTrainer(config(), run_dir=tmp_path / "straight") as straight:
+        for _ in range(4):
+            straight.step()
+        reference = (straight.theta.copy(), params(straight.policy),
+                     straight.replay.state_dict(), params(straight.pi.aux))
+    with PIARSTrainer(config(), run_dir=tmp_path / "resumed") as first:
+        for _ in range(2):
+            first.step()
+        first.save_checkpoint()
+    with PIARSTrainer(config(), run_dir=tmp_path / "resumed") as second:
+        assert second.resume() == 2
+        assert second.replay.num_steps == first.replay.num_steps
+        for _ in range(2):
+            second.step()
+        np.testing.assert_array_equal(second.theta, reference[0])
+        for name, value in params(second.policy).items():
+            assert torch.equal(value, reference[1][name]), name
+        for name, value in params(second.pi.aux).items():
+            assert torch.equal(value, reference[3][name]), name
+        state = second.replay.state_dict()
+        np.testing.assert_array_equal(state["obs"]["proprio"], reference[2]["obs"]["proprio"])
+        np.testing.assert_array_equal(state["episodes"], reference[2]["episodes"])
+
+
+def test_flat_box_observations_work(tmp_path):
+    with PIARSTrainer(config(env_id="Pendulum-v1", horizon=20)) as trainer:
+        assert trainer.policy.encoder.camera_keys == ()
+        trainer.step()
+        trainer.step()
+        assert trainer.pi.num_steps == 4
+        assert trainer.replay.num_steps == 2 * 6 * 21
+        # Baking the engine's statistics into the network reproduces the normalised rollout.
+        snapshot = trainer.normalizer.snapshot()
+        obs = np.array([0.3, -0.2, 1.5], np.float32)
+        expected = trainer.policy.act(np.asarray(snapshot(obs), np.float32))
+        trainer.policy.absorb_normalizer(snapshot.mean, snapshot.std, snapshot.clip)
+        np.testing.assert_allclose(trainer.policy.act(obs), expected, rtol=1e-5, atol=1e-6)
+
+
+def test_bad_configs():
+    with pytest.raises(ConfigError, match="record_fraction"):
+        PIARSTrainer(config(record_fraction=0.0))
+    bad = config()
+    bad.policy.name = "mlp"
+    with pytest.raises(ConfigError, match="policy.name"):
+        PIARSTrainer(bad)
+    bad = config()
+    bad.policy.kwargs = {"layers": 3}
+    with pytest.raises(ConfigError, match="policy.kwargs"):
+        PIARSTrainer(bad)
+    with pytest.raises(ConfigError, match="pi.k"):
+        PIARSTrainer(config(k=0))
+
+
+def test_train_writes_pi_metrics_and_a_checkpoint(tmp_path):
+    with PIARSTrainer(config(iterations=2), run_dir=tmp_path) as trainer:
+        summary = trainer.train()
+    assert summary.iterations == 2
+    header = (tmp_path / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert {"pi/infonce", "pi/reward", "pi_s", "replay_steps"} <= set(header)
+    assert list((tmp_path / "checkpoints").iterdir())
+
+
+def test_one_iteration_on_uneven_stepping_stones():
+    # The real task: two 24x32 cameras and 48-d proprio; the replay keeps depth as uint16 mm.
+    cfg = config(env_id="piars/UnevenSteppingStones-v0", horizon=6, k=2, batch_size=8)
+    cfg.policy = EnginePolicyConfig(name="visual")
+    cfg.ars.num_directions, cfg.ars.top_directions = 1, 1
+    cfg.ars.noise_table_size = 50_000
+    with PIARSTrainer(cfg) as trainer:
+        assert trainer.policy.encoder.camera_keys == ("depth_front", "depth_rear")
+        row = trainer.step()
+        assert trainer.replay._obs["depth_front"].dtype == np.uint16
+        assert trainer.pi.num_steps == 2 and np.isfinite(row["pi/infonce"])
+        depth = trainer.replay.sample(4, np.random.default_rng(0))["obs"]["depth_front"]
+        assert depth.shape == (4, 24, 32) and depth.max() > 0

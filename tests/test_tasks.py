@@ -1,0 +1,125 @@
+"""The registered task environments: spaces, reproducible terrains, rewards, short rollouts."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import piars  # noqa: F401  (registers the environments)
+from piars.envs import tasks
+from piars.envs.oracle import SteppingStoneOracle
+from piars.errors import ConfigError
+
+TASK_IDS = ["piars/UnevenSteppingStones-v0", "piars/EasySteppingStones-v0",
+            "piars/FourStoneCourse-v0", "piars/QuincuncialPiles-v0",
+            "piars/MovingPlatforms-v0", "piars/IndoorNavigation-v0"]
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_check_env_and_spaces(env_id):
+    env = gym.make(env_id).unwrapped
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    stack = 3 if "Moving" in env_id else 1
+    shape = (stack, 24, 32) if stack > 1 else (24, 32)
+    assert obs["depth_front"].shape == shape and obs["depth_rear"].shape == shape
+    assert obs["proprio"].shape == (48,)
+    assert ("goal" in obs) == ("Navigation" in env_id)
+    assert {"base_position", "distance_travelled_m", "success"} <= set(info)
+    env.close()
+
+
+def _terrain(env):
+    layout = env.unwrapped.scene.layout
+    return layout.boxes, layout.moving
+
+
+def test_every_reset_draws_a_new_terrain_and_seeds_reproduce_it():
+    env = tasks.make_four_stone_course(cameras=False, randomize_dynamics=False)
+    env.reset(seed=11)
+    first = _terrain(env)
+    env.reset()
+    second = _terrain(env)
+    env.reset(seed=11)
+    again = _terrain(env)
+    assert first != second and first == again
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ["piars/UnevenSteppingStones-v0",
+                                    "piars/MovingPlatforms-v0", "piars/IndoorNavigation-v0",
+                                    "piars/QuincuncialPiles-v0"])
+def test_random_and_extreme_actions_end_with_a_reason(env_id):
+    env = gym.make(env_id, time_limit_s=1.0).unwrapped
+    rng = np.random.default_rng(0)
+    policies = [lambda: rng.uniform(-1, 1, 20), lambda: rng.choice([-1.0, 1.0], 20)]
+    for k, policy in enumerate(policies):
+        env.reset(seed=k)
+        for _ in range(40):
+            obs, reward, terminated, truncated, info = env.step(policy().astype(np.float32))
+            assert all(np.isfinite(v).all() for v in obs.values()) and math.isfinite(reward)
+            if terminated or truncated:
+                break
+        assert terminated or truncated
+        assert info["termination_reason"] in (
+            "fell", "roll", "pitch", "invalid_joints", "body_contact", "qp_failure",
+            "non_finite_state", "time_limit", *tasks.TASK_REASONS)
+    with pytest.raises(ValueError, match="action"):
+        env.step(np.full(20, np.nan))
+    env.close()
+
+
+def test_course_task_success_when_the_finish_is_crossed():
+    env = tasks.make_four_stone_course(cameras=False, randomize_dynamics=False)
+    env.reset(seed=0)
+    task = env.task
+    state = env.robot_state()
+    assert not task.success(state) and task.terminated(state) is None
+    state.base_position_world[0] = task.finish_x_m + 0.01
+    assert task.terminated(state) == "course_crossed" and task.success(state)
+    env.close()
+
+
+def test_navigation_reward_is_geodesic_progress_and_goal_is_relative():
+    env = tasks.make_indoor_navigation(cameras=False, randomize_dynamics=False)
+    obs, _ = env.reset(seed=5)
+    task = env.task
+    state = env.robot_state()
+    goal = np.asarray(env.scene.goal_xy_m)
+    relative = goal - state.base_position_world[:2]
+    assert np.linalg.norm(obs["goal"]) == pytest.approx(np.linalg.norm(relative), abs=1e-4)
+    heading = np.array([math.cos(state.yaw_rad), math.sin(state.yaw_rad)])
+    assert obs["goal"][0] == pytest.approx(float(heading @ relative), abs=1e-4)
+    # Moving 10 cm along the field's descent is rewarded about 0.1 m; stepping back costs it.
+    field = env.scene.indoor.field
+    x, y = state.base_position_world[:2]
+    grad = np.array([field(x + 0.05, y) - field(x - 0.05, y),
+                     field(x, y + 0.05) - field(x, y - 0.05)]) / 0.1
+    moved = type(state)(**{**state.__dict__,
+                           "base_position_world": state.base_position_world.copy()})
+    moved.base_position_world[:2] -= 0.1 * grad / np.linalg.norm(grad)
+    forward = task.reward(state, moved, 0.05)
+    assert 0.07 < forward < 0.11
+    assert task.reward(moved, state, 0.05) == pytest.approx(-forward)
+    moved.base_position_world[:2] = goal + 0.3
+    assert task.terminated(moved) == "goal_reached" and task.success(moved)
+    env.close()
+
+
+def test_oracle_returns_a_valid_action():
+    env = tasks.make_uneven_stepping_stones(cameras=False, randomize_dynamics=False)
+    env.reset(seed=0)
+    oracle = SteppingStoneOracle()
+    for _ in range(5):
+        action = oracle.act(env)
+        assert action.shape == (20,) and np.all(np.abs(action) <= 1.0)
+        env.step(action)
+    env.close()
+
+
+def test_tasks_reject_wrong_scenes():
+    with pytest.raises(ConfigError, match="goal_radius_m"):
+        tasks.NavigationTask(goal_radius_m=0.0)

@@ -1,0 +1,218 @@
+"""Terrain generators: the paper's distributions, reproducibility, ground height, scenes."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pybullet
+import pytest
+
+from piars.envs.terrains import indoor_navigation, moving_platforms, quincuncial_piles
+from piars.envs.terrains import stepping_stones as stones
+from piars.envs.terrains.boxes import Box, BoxTerrainScene, _create_box_body
+from piars.errors import ConfigError
+
+
+@pytest.fixture
+def client():
+    c = pybullet.connect(pybullet.DIRECT)
+    pybullet.setGravity(0, 0, -9.8, physicsClientId=c)
+    pybullet.setTimeStep(0.001, physicsClientId=c)
+    yield c
+    pybullet.disconnect(physicsClientId=c)
+
+
+def _gap(a, b):
+    return (b.centre_world_m[0] - b.half_extents_m[0]) - (a.centre_world_m[0] + a.half_extents_m[0])
+
+
+def _body_position(body, client):
+    return np.asarray(pybullet.getBasePositionAndOrientation(body, physicsClientId=client)[0])
+
+
+def _stone_boxes(layout):
+    """Stones in course order (the first box is the start platform)."""
+    return sorted(layout.boxes, key=lambda b: b.centre_world_m[0])
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_stepping_stones_follow_the_paper_distributions(seed):
+    config = stones.UNEVEN_STEPPING_STONES
+    layout = stones.generate(np.random.default_rng(seed), config)
+    boxes = _stone_boxes(layout)
+    assert len(boxes) == config.num_stones + 2  # start and end platform
+    course = boxes[1:-1]
+    tops = [b.top_m for b in boxes[:-1]]
+    for box in course:
+        assert 0.55 <= 2 * box.half_extents_m[1] <= 0.7
+        assert 0.5 <= 2 * box.half_extents_m[0] <= 0.8
+    for a, b in zip(boxes[:-1], boxes[1:], strict=True):
+        gap = _gap(a, b)
+        assert 0.05 - 1e-9 <= gap <= 0.1 + 1e-9
+    offsets = np.abs(np.diff(tops))
+    assert (offsets >= 0.13 - 1e-9).all() and (offsets <= 0.2 + 1e-9).all()
+    assert max(abs(t) for t in tops) <= config.max_abs_height_m + 1e-9
+    assert boxes[-1].top_m == pytest.approx(tops[-1])
+    assert layout.floor_height_m == pytest.approx(min(tops) - 0.5)
+    assert layout.finish_x_m > course[-1].centre_world_m[0]
+
+
+def test_generators_are_reproducible_and_vary():
+    for generate in (stones.generate, quincuncial_piles.generate, moving_platforms.generate):
+        a = generate(np.random.default_rng(7))
+        b = generate(np.random.default_rng(7))
+        c = generate(np.random.default_rng(8))
+        assert a == b
+        assert a != c
+
+
+def test_variants_easy_and_four_stone_course():
+    easy = stones.generate(np.random.default_rng(0), stones.EASY_STEPPING_STONES)
+    tops = [b.top_m for b in _stone_boxes(easy)]
+    assert np.abs(np.diff(tops)).max() <= 0.06 + 1e-9
+    course = stones.generate(np.random.default_rng(0), stones.FOUR_STONE_COURSE)
+    boxes = _stone_boxes(course)
+    assert len(boxes) == 4  # the start stone and three more; no end platform
+    for a, b in zip(boxes[:-1], boxes[1:], strict=True):
+        gap = _gap(a, b)
+        assert 0.12 - 1e-9 <= gap <= 0.18 + 1e-9
+    last = boxes[-1]
+    assert last.centre_world_m[0] - last.half_extents_m[0] < course.finish_x_m < (
+        last.centre_world_m[0] + last.half_extents_m[0])
+
+
+def test_ground_height_on_stones_and_over_gaps(client):
+    scene = stones.SteppingStonesScene()
+    spawn = scene.build(client, np.random.default_rng(2))
+    assert spawn.position_world[2] == 0.0 and spawn.yaw_rad == 0.0
+    boxes = _stone_boxes(scene.layout)
+    for a, b in zip(boxes[:-1], boxes[1:], strict=True):
+        gap_x = 0.5 * ((a.centre_world_m[0] + a.half_extents_m[0])
+                       + (b.centre_world_m[0] - b.half_extents_m[0]))
+        assert scene.ground_height_m(gap_x, 0.0) == -math.inf
+        assert scene.ground_height_m(b.centre_world_m[0], 0.0) == pytest.approx(b.top_m)
+        assert scene.ground_height_m(b.centre_world_m[0], 0.5) == -math.inf  # beside the stone
+    # The simulator agrees: a ray down onto a stone hits its top.
+    b = boxes[3]
+    hit = pybullet.rayTest([b.centre_world_m[0], 0, 2], [b.centre_world_m[0], 0, -2],
+                           physicsClientId=client)[0]
+    assert hit[3][2] == pytest.approx(b.top_m, abs=1e-4)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_quincuncial_piles_lattice(seed):
+    layout = quincuncial_piles.generate(np.random.default_rng(seed))
+    piles = [b for b in layout.boxes if b.half_extents_m[0] == pytest.approx(0.075)]
+    assert len(piles) > 60
+    yaw = piles[0].yaw_rad
+    assert -0.1 <= yaw <= 0.1 and all(p.yaw_rad == yaw for p in piles)
+    tops = np.array([p.top_m for p in piles])
+    assert 0.009 < tops.std() < 0.021 and np.abs(tops).max() <= 0.045 + 1e-9
+    # Undo the rotation: piles sit on a checkerboard with steps in [0.13, 0.17] in x and y.
+    xy = np.array([p.centre_world_m[:2] for p in piles])
+    c, s = math.cos(yaw), math.sin(yaw)
+    u = c * xy[:, 0] + s * xy[:, 1]
+    v = -s * xy[:, 0] + c * xy[:, 1]
+    rows = np.unique(np.round(u, 6))
+    step_x = np.diff(rows)
+    assert np.allclose(step_x, step_x[0]) and 0.13 <= step_x[0] <= 0.17
+    first_row = np.sort(v[np.isclose(u, rows[0])])
+    second_row = np.sort(v[np.isclose(u, rows[1])])
+    step_y = np.diff(first_row)[0] / 2.0
+    assert 0.13 <= step_y <= 0.17
+    # Quincunx: the next row is shifted by half its pitch.
+    assert abs(abs(second_row[0] - first_row[0]) - step_y) < 1e-6
+
+
+def test_pile_field_ground_height_has_holes(client):
+    scene = quincuncial_piles.QuincuncialPilesScene(
+        replace(quincuncial_piles.QUINCUNCIAL_PILES, yaw_rad=(0.0, 0.0),
+                spacing_m=(0.16, 0.16)))
+    scene.build(client, np.random.default_rng(0))
+    pile = next(b for b in scene.layout.boxes if b.half_extents_m[0] == pytest.approx(0.075))
+    x, y = pile.centre_world_m[:2]
+    assert scene.ground_height_m(x, y) == pytest.approx(pile.top_m)
+    assert scene.ground_height_m(x + 0.16, y) == -math.inf  # the empty checkerboard cell
+
+
+def test_moving_platforms_distribution():
+    layout = moving_platforms.generate(np.random.default_rng(4))
+    assert len(layout.moving) == 10
+    axes = [m.axis_world for m in layout.moving]
+    assert axes.count((0.0, 1.0, 0.0)) == 5 and axes.count((0.0, 0.0, 1.0)) == 5
+    for m in layout.moving:
+        assert 0.10 <= m.amplitude_m <= 0.15 and 0.4 <= m.frequency_hz <= 1.0
+        assert 0.0 <= m.phase_rad < 2 * math.pi
+
+
+def test_moving_platform_carries_a_box_resting_on_it(client):
+    layout = moving_platforms.generate(np.random.default_rng(1))
+    scene = BoxTerrainScene(lambda rng: layout)
+    scene.build(client, np.random.default_rng(0))
+    probes = []
+    for m, body in zip(layout.moving[:4], scene.moving_body_ids[:4], strict=True):
+        centre = _body_position(body, client)
+        top = centre[2] + m.box.half_extents_m[2]
+        probes.append(_create_box_body(client, Box((centre[0], centre[1], top + 0.1),
+                                                   (0.1, 0.1, 0.1)), mass_kg=25.0))
+    start = [_body_position(p, client) for p in probes]
+    for i in range(1500):
+        scene.update(client, (i + 1) * 0.001)
+        pybullet.stepSimulation(physicsClientId=client)
+    for m, body, probe, p0 in zip(layout.moving[:4], scene.moving_body_ids[:4], probes, start,
+                                  strict=True):
+        platform = _body_position(body, client)
+        target = np.asarray(m.box.centre_world_m) + m.offset_m(1.5)
+        assert np.abs(platform - target).max() < 0.01  # the platform follows its motion
+        box = _body_position(probe, client)
+        moved = target - (np.asarray(m.box.centre_world_m) + m.offset_m(0.0))
+        # The box rode along: it moved with the platform and still rests on it.
+        assert np.abs((box - p0) - moved).max() < 0.03
+        assert box[2] - platform[2] == pytest.approx(m.box.half_extents_m[2] + 0.1, abs=0.005)
+        assert scene.ground_height_m(box[0], box[1]) == pytest.approx(
+            target[2] + m.box.half_extents_m[2], abs=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_indoor_floor_boxes_start_and_goal(seed):
+    config = indoor_navigation.INDOOR_NAVIGATION
+    layout = indoor_navigation.generate(np.random.default_rng(seed), config)
+    kinds = layout.box_kinds
+    assert len(kinds) == 50
+    assert (kinds.count("sofa"), kinds.count("chair"), kinds.count("pillar")) == (10, 20, 20)
+    furniture = layout.terrain.boxes[-50:]
+    for kind, box in zip(kinds, furniture, strict=True):
+        spec = {"sofa": indoor_navigation.SOFA, "chair": indoor_navigation.CHAIR,
+                "pillar": indoor_navigation.PILLAR}[kind]
+        length, width, height = (2 * h for h in box.half_extents_m)
+        assert spec.length_m[0] <= length <= spec.length_m[1]
+        assert spec.width_m[0] <= width <= spec.width_m[1]
+        assert spec.height_m[0] <= height <= spec.height_m[1]
+    start = layout.terrain.spawn_xy_m
+    assert layout.free[layout.grid.cell_of(*start)]
+    assert layout.free[layout.grid.cell_of(*layout.goal_xy_m)]
+    assert layout.field(*layout.goal_xy_m) < 0.05
+    d = layout.field(*start)
+    assert config.goal_distance_m[0] - 0.05 <= d <= config.goal_distance_m[1] + 0.05
+    assert d >= math.dist(start, layout.goal_xy_m) - 0.05  # a path is never shorter than a line
+
+
+def test_indoor_scene_builds(client):
+    scene = indoor_navigation.IndoorNavigationScene()
+    spawn = scene.build(client, np.random.default_rng(0))
+    assert spawn.position_world[2] == 0.0
+    assert scene.geodesic_distance_m(*spawn.position_world[:2]) > 2.9
+    assert len(scene.static_body_ids) == len(scene.layout.boxes)
+
+
+def test_bad_terrain_configs_raise():
+    with pytest.raises(ConfigError, match="gap_m"):
+        stones.SteppingStonesConfig(gap_m=(0.1, 0.05))
+    with pytest.raises(ConfigError, match="num_stones"):
+        stones.SteppingStonesConfig(num_stones=0)
+    with pytest.raises(ConfigError, match="spacing_m"):
+        quincuncial_piles.QuincuncialPilesConfig(spacing_m=(-0.1, 0.1))
+    with pytest.raises(ConfigError, match="floor_depth_m"):
+        moving_platforms.MovingPlatformsConfig(floor_depth_m=0.1)
+    with pytest.raises(ConfigError, match="num_boxes"):
+        indoor_navigation.IndoorNavigationConfig(num_boxes=-1)
