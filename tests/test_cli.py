@@ -81,7 +81,9 @@ def test_demo_keeps_an_older_demo_folder(tmp_path, monkeypatch, capsys):
     old = tmp_path / "runs" / "demo"
     old.mkdir(parents=True)
     (old / "metrics.csv").write_text("iteration\n1\n")
-    assert main(["demo", *TINY, "train.max_iterations=1"]) == 0
+    # the demo's own task is exercised by its preset test; a cheap env keeps this one fast
+    assert main(["demo", *TINY, "env.id=Pendulum-v1", "env.kwargs={}",
+                 "train.max_iterations=1"]) == 0
     assert (tmp_path / "runs" / "demo" / "learning_curve.png").is_file()
     moved = [p for p in (tmp_path / "runs").iterdir() if p.name.startswith("demo-")]
     assert len(moved) == 1 and (moved[0] / "metrics.csv").read_text() == "iteration\n1\n"

@@ -7,6 +7,7 @@ To add a subcommand, write ``register(subparsers)`` in your module (it adds a pa
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 import time
@@ -30,6 +31,11 @@ SUBCOMMANDS: list[str] = [
 RESUMABLE_PREFIXES = ("train.", "backend.")
 
 DEMO_RUN_DIR = Path("runs/demo")
+DEMO_PRESET = "piars_demo"
+DEMO_VIDEO_S = 8.0
+
+# a full disk, a full quota, a file-size limit: the run stops with one line, exit code 1
+DISK_FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
 
 def _add_backend_flags(p: argparse.ArgumentParser) -> None:
@@ -73,9 +79,10 @@ def register_train(subparsers: argparse._SubParsersAction) -> None:
 
 def register_demo(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "demo", help="a few minutes of ARS on HalfCheetah-v5, written to runs/demo/",
-        description="Train ARS V2-t on HalfCheetah-v5 for about 3 minutes; the run folder is "
-                    "runs/demo/ (an older one is renamed, not deleted).")
+        "demo", help="PI-ARS on uneven stepping stones for a few minutes, written to runs/demo/",
+        description="Train PI-ARS on piars/UnevenSteppingStones-v0 for about 7 minutes (preset "
+                    "piars_demo), then film the final policy; the run folder is runs/demo/ (an "
+                    "older one is renamed, not deleted).")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="dotted config overrides")
     _add_backend_flags(p)
     p.set_defaults(func=cmd_demo)
@@ -111,6 +118,18 @@ def _run(cfg, run_dir: Path, resume: bool) -> int:
             print(f"interrupted at iteration {trainer.iteration}; resume with: "
                   f"piars train --resume {run_dir}", file=sys.stderr)
             return 130
+        except OSError as exc:
+            if exc.errno not in DISK_FULL_ERRNOS:
+                raise
+            # checkpoints are written atomically, so the last one on disk is whole
+            from piars.experiment.checkpoint import list_checkpoints
+
+            found = list_checkpoints(run_dir / "checkpoints")
+            last = f"iteration {found[-1][0]}" if found else "none"
+            print(f"piars: error: no space left on device writing the run folder "
+                  f"{str(run_dir)!r} ({exc.strerror}); last checkpoint: {last}; resume with: "
+                  f"piars train --resume {run_dir}", file=sys.stderr)
+            return 1
     target = ("" if summary.reached_target_at_episodes is None
               else f" target reached at {summary.reached_target_at_episodes} episodes;")
     print(f"run folder: {run_dir}; {summary.iterations} iterations, {summary.episodes} episodes, "
@@ -156,7 +175,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from piars.config import load_config
 
-    cfg = load_config("demo", None, list(args.overrides) + _flag_overrides(args))
+    cfg = load_config(DEMO_PRESET, None, list(args.overrides) + _flag_overrides(args))
     run_dir = DEMO_RUN_DIR
     if run_dir.exists():
         # keep the previous demo: rename it after its last change
@@ -168,7 +187,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
             old = run_dir.with_name(f"demo-{stamp}-{n}")
         run_dir.rename(old)
         print(f"previous demo moved to {old}", file=sys.stderr)
-    return _run(cfg, run_dir, resume=False)
+    rc = _run(cfg, run_dir, resume=False)
+    if rc == 0 and cfg.env.id.startswith("piars/"):
+        from piars.experiment.render import render_run
+
+        video = render_run(run_dir, run_dir / "final_policy.mp4", seconds=DEMO_VIDEO_S)
+        print(f"video of the final policy: {video}")
+    return rc
 
 
 def build_parser() -> argparse.ArgumentParser:

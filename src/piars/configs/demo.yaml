@@ -1,4 +1,4 @@
-# `piars demo`: ARS V2-t on HalfCheetah-v5 (Mania et al.'s settings), about 3 minutes.
+# ARS V2-t on HalfCheetah-v5 (Mania et al.'s settings), about 3 minutes: the quick ARS check.
 algo: ars
 seed: 237
 env:

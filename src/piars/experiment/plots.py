@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import math
 from pathlib import Path
 
@@ -40,5 +41,8 @@ def plot_learning_curve(metrics_csv: Path, out_png: Path, title: str | None = No
     tmp = Path(out_png).with_name(f".{Path(out_png).name}.tmp.png")
     fig.savefig(tmp)
     plt.close(fig)
+    # a figure is a web of reference cycles that only the cyclic collector frees, and it runs
+    # too rarely on its own: without this a long run grows by a plot's worth per checkpoint
+    gc.collect()
     tmp.replace(out_png)
     return True

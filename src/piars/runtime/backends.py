@@ -251,6 +251,7 @@ class RayBackend(Backend):
     """
 
     name = "ray"
+    replace_timeout_s = 300.0  # how long a run with no worker left waits for a replacement
 
     def __init__(self, spec: WorkerSpec, workers: int | None, address: str | None = None,
                  on_dispatch: Callable[[int, Any], None] | None = None) -> None:
@@ -277,10 +278,17 @@ class RayBackend(Backend):
         self.actors = [self._actor_cls.remote(spec) for _ in range(workers)]
         self.pids = ray.get([a.pid.remote() for a in self.actors])
         self.restarts = 0
+        # replacements not yet placed (pid reference -> worker index): after a node is lost
+        # there may be no CPU for them, so the run goes on without them until one appears
+        self.starting: dict[Any, int] = {}
+
+    @property
+    def live_workers(self) -> int:
+        return self.num_workers - len(self.starting)
 
     def run(self, broadcast: Broadcast, specs: Sequence[RolloutSpec]) -> list[RolloutResult]:
         ray = self._ray
-        from ray.exceptions import RayActorError
+        from ray.exceptions import ObjectLostError, RayActorError
 
         boxed = [ray.put(broadcast)]
         queue = deque(_batches(specs, self.num_workers))
@@ -294,28 +302,60 @@ class RayBackend(Backend):
             if self.on_dispatch is not None:
                 self.on_dispatch(w, self.actors[w])
 
-        for w in range(self.num_workers):
-            if queue:
-                dispatch(w)
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            w, idx = pending.pop(ready[0])
+        def dispatch_idle() -> None:
+            busy = {v for v, _ in pending.values()} | set(self.starting.values())
+            for v in range(self.num_workers):
+                if queue and v not in busy:
+                    dispatch(v)
+
+        failed_starts = 0
+        dispatch_idle()
+        while pending or (queue and self.starting):
+            if not pending:
+                # every worker is lost: wait for a replacement to be placed, not forever
+                ready, _ = ray.wait(list(self.starting), num_returns=1,
+                                    timeout=self.replace_timeout_s)
+                if not ready:
+                    raise RuntimeError(
+                        f"no Ray rollout worker is left: {len(self.starting)} replacement(s) "
+                        f"found no free CPU in {self.replace_timeout_s:.0f} s (cluster CPUs: "
+                        f"{ray.cluster_resources().get('CPU', 0):g})")
+            else:
+                ready, _ = ray.wait(list(pending) + list(self.starting), num_returns=1)
+            ref = ready[0]
+            if ref in self.starting:
+                w = self.starting.pop(ref)
+                try:
+                    self.pids[w] = ray.get(ref)
+                except RayActorError as exc:
+                    failed_starts += 1  # placed on a node that then died, or cannot start
+                    if failed_starts > 2 * self.num_workers + 2:
+                        raise RuntimeError(f"Ray rollout workers keep failing to start: "
+                                           f"{str(exc).splitlines()[0]}") from exc
+                    self._replace(w)
+                dispatch_idle()
+                continue
+            w, idx = pending.pop(ref)
             try:
-                out = ray.get(ready[0])
-            except RayActorError:
-                # the actor died: start a fresh one and run the batch again
-                ray.kill(self.actors[w])
-                self.actors[w] = self._actor_cls.remote(self.spec)
-                self.pids[w] = ray.get(self.actors[w].pid.remote())
-                self.restarts += 1
+                out = ray.get(ref)
+            except (RayActorError, ObjectLostError):
+                # the actor or its node died: run the batch again elsewhere and start a fresh
+                # actor, which joins when Ray finds it a CPU (at once if its node still lives)
                 queue.appendleft(idx)
-                dispatch(w)
+                self._replace(w)
+                dispatch_idle()
                 continue
             for i, r in zip(idx, out, strict=True):
                 results[i] = r
             if queue:
                 dispatch(w)
         return results  # type: ignore[return-value]
+
+    def _replace(self, w: int) -> None:
+        self._ray.kill(self.actors[w])
+        self.actors[w] = self._actor_cls.remote(self.spec)
+        self.starting[self.actors[w].pid.remote()] = w
+        self.restarts += 1
 
     def close(self) -> None:
         for actor in self.actors:
