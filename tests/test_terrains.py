@@ -36,8 +36,21 @@ def _stone_boxes(layout):
 
 
 @pytest.mark.parametrize("seed", range(5))
+def test_stepping_stones_default_heights_are_per_stone_offsets(seed):
+    """Default reading: each element's height offset from a base level is U[0.13, 0.2]."""
+    layout = stones.generate(np.random.default_rng(seed), stones.UNEVEN_STEPPING_STONES)
+    tops = np.array([b.top_m for b in _stone_boxes(layout)[:-1]])
+    assert tops[0] == 0.0  # the start platform
+    assert tops.max() - tops.min() <= 0.07 + 1e-9  # every offset lies in the same 7 cm range
+    assert np.abs(np.diff(tops)).max() > 0.01  # and the course is uneven
+    many = np.concatenate([[b.top_m for b in _stone_boxes(stones.generate(
+        np.random.default_rng(s), stones.UNEVEN_STEPPING_STONES))[1:-1]] for s in range(40)])
+    assert many.min() < -0.05 and many.max() > 0.05  # both signs relative to the start
+
+
+@pytest.mark.parametrize("seed", range(5))
 def test_stepping_stones_follow_the_paper_distributions(seed):
-    config = stones.UNEVEN_STEPPING_STONES
+    config = replace(stones.UNEVEN_STEPPING_STONES, height_mode="neighbour_step")
     layout = stones.generate(np.random.default_rng(seed), config)
     boxes = _stone_boxes(layout)
     assert len(boxes) == config.num_stones + 2  # start and end platform

@@ -4,16 +4,26 @@ A start platform, then a row of stones along +x separated by gaps, then an end p
 stone is a column standing on a floor about 0.5 m below the lowest stone top, so falling into a
 gap is a drop that ends the episode (body contact or height).
 
-Heights: each stone's top differs from its neighbour's by an offset drawn from
-``height_offset_m`` with a random sign; when the running height would leave
-``[-max_abs_height_m, +max_abs_height_m]`` the sign is flipped, so the course never climbs or
-descends without bound (the reference's offsets are effectively zero; the paper gives only the
-neighbour offset, so the bound is ours).
+Heights, two readings of the paper's "height offsets of neighboring stones are uniformly
+sampled in [0.13, 0.2] m" (``height_mode``):
+- ``"stone_height"`` (default): every element of the course, the start platform included, has
+  its own height offset drawn from ``height_offset_m`` above a common base level, so
+  neighbouring tops differ by at most the width of that range (7 cm for the paper's values).
+  The start platform's top is z = 0.
+- ``"neighbour_step"``: each stone's top differs from its neighbour's by an offset drawn from
+  ``height_offset_m`` with a random sign; when the running height would leave
+  ``[-max_abs_height_m, +max_abs_height_m]`` the sign is flipped.
+The literal neighbour-step reading gives vertical steps of 13-20 cm, which the paper's action
+space cannot climb (landing heights +-3 cm around the nominal foot, swing apex at most 10 cm):
+neither the scripted oracle nor action 0 ever passes the first stone (docs/RESULTS.md). We
+therefore default to the reading under which the task is solvable with Table I's commands, and
+keep the other as an option. The reference's offsets are effectively zero.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -41,7 +51,8 @@ class SteppingStonesConfig:
     stone_width_m: tuple[float, float] = (0.55, 0.7)
     stone_length_m: tuple[float, float] = (0.5, 0.8)
     height_offset_m: tuple[float, float] = (0.13, 0.2)
-    max_abs_height_m: float = 0.25
+    height_mode: Literal["stone_height", "neighbour_step"] = "stone_height"
+    max_abs_height_m: float = 0.25  # bound of the running height, "neighbour_step" only
     gap_m: tuple[float, float] = (0.05, 0.1)
     start_platform_length_m: tuple[float, float] = (1.0, 1.2)
     start_platform_width_m: float = 0.7
@@ -56,6 +67,9 @@ class SteppingStonesConfig:
         for name in ("stone_width_m", "stone_length_m", "gap_m", "start_platform_length_m"):
             check_range("SteppingStonesConfig", name, getattr(self, name), low=1e-3)
         check_range("SteppingStonesConfig", "height_offset_m", self.height_offset_m)
+        if self.height_mode not in ("stone_height", "neighbour_step"):
+            raise ConfigError("SteppingStonesConfig.height_mode: must be 'stone_height' or "
+                              f"'neighbour_step', got {self.height_mode!r}")
         if self.max_abs_height_m < self.height_offset_m[1] / 2.0:
             raise ConfigError("SteppingStonesConfig.max_abs_height_m: must be at least half of "
                               f"height_offset_m[1], got {self.max_abs_height_m}")
@@ -66,11 +80,13 @@ class SteppingStonesConfig:
 
 UNEVEN_STEPPING_STONES = SteppingStonesConfig()
 # The paper trained its robot policy on an easier course with smaller height changes.
-EASY_STEPPING_STONES = SteppingStonesConfig(height_offset_m=(0.02, 0.06), max_abs_height_m=0.1)
+EASY_STEPPING_STONES = SteppingStonesConfig(height_offset_m=(0.02, 0.06), max_abs_height_m=0.1,
+                                            height_mode="neighbour_step")
 # The physical course: four stones and three gaps of U[0.12, 0.18] m. The robot starts on the
 # first stone; the heights of the real stones are not published, so they differ by a few cm.
 FOUR_STONE_COURSE = SteppingStonesConfig(
     num_stones=3, gap_m=(0.12, 0.18), height_offset_m=(0.0, 0.04), max_abs_height_m=0.05,
+    height_mode="neighbour_step",
     start_platform_length_m=(1.0, 1.2), end_platform_length_m=None, finish_margin_m=0.25)
 
 
@@ -83,11 +99,15 @@ def generate(rng: np.random.Generator, config: SteppingStonesConfig = UNEVEN_STE
     widths: list[float] = []
     gaps: list[float] = []
     height = 0.0
+    base_offset = uniform(rng, config.height_offset_m)  # the start platform's, "stone_height"
     for _ in range(config.num_stones):
-        offset = uniform(rng, config.height_offset_m) * (1.0 if rng.random() < 0.5 else -1.0)
-        if abs(height + offset) > config.max_abs_height_m:
-            offset = -offset
-        height += offset
+        if config.height_mode == "stone_height":
+            height = uniform(rng, config.height_offset_m) - base_offset
+        else:
+            offset = uniform(rng, config.height_offset_m) * (1.0 if rng.random() < 0.5 else -1.0)
+            if abs(height + offset) > config.max_abs_height_m:
+                offset = -offset
+            height += offset
         tops.append(height)
         lengths.append(uniform(rng, config.stone_length_m))
         widths.append(uniform(rng, config.stone_width_m))
