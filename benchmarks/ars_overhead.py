@@ -51,13 +51,13 @@ def main(argv: list[str] | None = None) -> int:
     one = measure(args.backend, 1, args.iterations)
     print(f"{args.backend} workers=1: {one['rollout_steps_per_s']:.0f} steps/s in rollouts, "
           f"iteration {one['iteration_s']:.2f} s, learner {one['learner_ms']:.1f} ms "
-          f"({100 * one['learner_share']:.2f}%), start {one['start_s']:.1f} s", flush=True)
+          f"({100 * one['learner_share']:.3g}%), start {one['start_s']:.1f} s", flush=True)
     two = measure(args.backend, 2, args.iterations)
     print(f"{args.backend} workers=2: {two['rollout_steps_per_s']:.0f} steps/s in rollouts, "
           f"iteration {two['iteration_s']:.2f} s, learner {two['learner_ms']:.1f} ms "
-          f"({100 * two['learner_share']:.2f}%), start {two['start_s']:.1f} s", flush=True)
+          f"({100 * two['learner_share']:.3g}%), start {two['start_s']:.1f} s", flush=True)
     speedup = two["rollout_steps_per_s"] / one["rollout_steps_per_s"]
-    print(f"RESULT learner_share_outside_rollouts={100 * two['learner_share']:.2f}% (goal <= 5%) "
+    print(f"RESULT learner_share_outside_rollouts={100 * two['learner_share']:.3g}% (goal <= 5%) "
           f"{args.backend}_2_workers_over_1={speedup:.2f}x (goal >= 1.8x)")
     return 0
 

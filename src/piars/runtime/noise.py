@@ -59,11 +59,14 @@ class NoiseTable:
         return self.noise[offset:offset + dim]
 
     def weighted_sum(self, weights: np.ndarray, offsets: np.ndarray, dim: int,
-                     batch: int = 64) -> np.ndarray:
+                     batch: int | None = None) -> np.ndarray:
         """sum_i weights[i] * direction(offsets[i]) in float64, in a fixed order.
 
-        Batched so that 512 directions of 600k parameters never build a 512 x 600k matrix.
+        Batched (about 4M numbers at a time) so that 512 directions of 600k parameters never
+        build a 512 x 600k matrix.
         """
+        if batch is None:
+            batch = max(1, min(64, (1 << 22) // max(dim, 1)))
         total = np.zeros(dim, dtype=np.float64)
         for start in range(0, len(offsets), batch):
             rows = np.stack([self.noise[o:o + dim] for o in offsets[start:start + batch]])
