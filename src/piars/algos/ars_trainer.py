@@ -302,47 +302,7 @@ class ARSTrainer:
 
     def train(self, resumed: bool = False) -> TrainSummary:
         """Iterate until a budget in `train` is spent; writes the run folder if there is one."""
-        from piars.experiment.logger import RunLogger
-        from piars.experiment.plots import plot_learning_curve
-        from piars.experiment.progress import Progress
-
-        t = self.cfg.train
-        if self.run_dir is not None:
-            self.run_dir.mkdir(parents=True, exist_ok=True)
-            atomic_write_text(self.run_dir / "config.yaml", dump_config(self.cfg))
-            self.logger = RunLogger(self.run_dir, self.iteration if resumed else None)
-        progress = Progress(t.max_iterations, self.iteration, t.progress,
-                            desc=f"{self.algo} {self.cfg.env.id}")
-        stopped_by = "max_iterations"
-        previous = signal.getsignal(signal.SIGTERM)
-        if previous is signal.SIG_DFL:
-            # a terminated run saves its last complete iteration, like Ctrl-C
-            signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
-        try:
-            while (reason := self._stop_reason()) is None:
-                row = self.step()
-                self._log_row(row)
-                progress.update(row)
-                if self.run_dir is not None and self.iteration % t.checkpoint_every == 0:
-                    self.save_checkpoint()
-                    plot_learning_curve(self.run_dir / "metrics.csv",
-                                        self.run_dir / "learning_curve.png", self._title())
-            stopped_by = reason
-        except KeyboardInterrupt:
-            stopped_by = "interrupted"
-            raise
-        finally:
-            if previous is signal.SIG_DFL:
-                signal.signal(signal.SIGTERM, signal.SIG_DFL)
-            progress.close()
-            if self.run_dir is not None and self.iteration > 0 and self._consistent:
-                self.save_checkpoint()
-                plot_learning_curve(self.run_dir / "metrics.csv",
-                                    self.run_dir / "learning_curve.png", self._title())
-            if self.logger is not None:
-                self.logger.close()
-        return TrainSummary(self.iteration, self.episodes, self.env_steps, self.wall_s,
-                            self.last_eval_return, self.reached_target_at, stopped_by)
+        return run_training_loop(self, resumed)
 
     def _title(self) -> str:
         return f"{self.algo} {self.cfg.ars.variant} on {self.cfg.env.id} (seed {self.cfg.seed})"
@@ -357,6 +317,56 @@ class ARSTrainer:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def run_training_loop(trainer: Any, resumed: bool = False) -> TrainSummary:
+    """The loop every trainer shares: step, log, checkpoint and plot until a budget is spent.
+
+    `trainer` provides cfg, run_dir, logger, iteration, algo, the counters of `TrainSummary`,
+    step(), _log_row(), _stop_reason(), save_checkpoint(), _title() and _consistent (False
+    while an iteration is half applied, so that no checkpoint is written then).
+    """
+    from piars.experiment.logger import RunLogger
+    from piars.experiment.plots import plot_learning_curve
+    from piars.experiment.progress import Progress
+
+    t = trainer.cfg.train
+    if trainer.run_dir is not None:
+        trainer.run_dir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(trainer.run_dir / "config.yaml", dump_config(trainer.cfg))
+        trainer.logger = RunLogger(trainer.run_dir, trainer.iteration if resumed else None)
+    progress = Progress(t.max_iterations, trainer.iteration, t.progress,
+                        desc=f"{trainer.algo} {trainer.cfg.env.id}")
+    stopped_by = "max_iterations"
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous is signal.SIG_DFL:
+        # a terminated run saves its last complete iteration, like Ctrl-C
+        signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    try:
+        while (reason := trainer._stop_reason()) is None:
+            row = trainer.step()
+            trainer._log_row(row)
+            progress.update(row)
+            if trainer.run_dir is not None and trainer.iteration % t.checkpoint_every == 0:
+                trainer.save_checkpoint()
+                plot_learning_curve(trainer.run_dir / "metrics.csv",
+                                    trainer.run_dir / "learning_curve.png", trainer._title())
+        stopped_by = reason
+    except KeyboardInterrupt:
+        stopped_by = "interrupted"
+        raise
+    finally:
+        if previous is signal.SIG_DFL:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        progress.close()
+        if trainer.run_dir is not None and trainer.iteration > 0 and trainer._consistent:
+            trainer.save_checkpoint()
+            plot_learning_curve(trainer.run_dir / "metrics.csv",
+                                trainer.run_dir / "learning_curve.png", trainer._title())
+        if trainer.logger is not None:
+            trainer.logger.close()
+    return TrainSummary(trainer.iteration, trainer.episodes, trainer.env_steps, trainer.wall_s,
+                        trainer.last_eval_return, trainer.reached_target_at, stopped_by)
 
 
 def _raise_keyboard_interrupt(signum: int, frame: object) -> None:

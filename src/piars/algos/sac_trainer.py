@@ -22,7 +22,6 @@ section is accepted and not used.
 from __future__ import annotations
 
 import math
-import signal
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -31,14 +30,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from piars.algos.ars_trainer import TrainSummary
+from piars.algos.ars_trainer import TrainSummary, run_training_loop
 from piars.algos.pi import PIConfig
 from piars.algos.piars import ReplayConfig
 from piars.algos.sac import SACAgent, SACConfig, TransitionReplay
-from piars.config import Config, dump_config
+from piars.config import Config
 from piars.errors import ConfigError
 from piars.experiment.checkpoint import (
-    atomic_write_text,
     latest_checkpoint,
     load_checkpoint,
     save_checkpoint,
@@ -306,46 +304,7 @@ class SACTrainer:
 
     def train(self, resumed: bool = False) -> TrainSummary:
         """Iterate until a budget in ``train`` is spent; writes the run folder if there is one."""
-        from piars.experiment.logger import RunLogger
-        from piars.experiment.plots import plot_learning_curve
-        from piars.experiment.progress import Progress
-
-        t = self.cfg.train
-        if self.run_dir is not None:
-            self.run_dir.mkdir(parents=True, exist_ok=True)
-            atomic_write_text(self.run_dir / "config.yaml", dump_config(self.cfg))
-            self.logger = RunLogger(self.run_dir, self.iteration if resumed else None)
-        progress = Progress(t.max_iterations, self.iteration, t.progress,
-                            desc=f"{self.algo} {self.cfg.env.id}")
-        stopped_by = "max_iterations"
-        previous = signal.getsignal(signal.SIGTERM)
-        if previous is signal.SIG_DFL:
-            signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
-        try:
-            while (reason := self._stop_reason()) is None:
-                row = self.step()
-                self._log_row(row)
-                progress.update(row)
-                if self.run_dir is not None and self.iteration % t.checkpoint_every == 0:
-                    self.save_checkpoint()
-                    plot_learning_curve(self.run_dir / "metrics.csv",
-                                        self.run_dir / "learning_curve.png", self._title())
-            stopped_by = reason
-        except KeyboardInterrupt:
-            stopped_by = "interrupted"
-            raise
-        finally:
-            if previous is signal.SIG_DFL:
-                signal.signal(signal.SIGTERM, signal.SIG_DFL)
-            progress.close()
-            if self.run_dir is not None and self.iteration > 0 and self._consistent:
-                self.save_checkpoint()
-                plot_learning_curve(self.run_dir / "metrics.csv",
-                                    self.run_dir / "learning_curve.png", self._title())
-            if self.logger is not None:
-                self.logger.close()
-        return TrainSummary(self.iteration, self.episodes, self.env_steps, self.wall_s,
-                            self.last_eval_return, self.reached_target_at, stopped_by)
+        return run_training_loop(self, resumed)
 
     def _title(self) -> str:
         return f"{self.algo} on {self.cfg.env.id} (seed {self.cfg.seed})"
@@ -369,6 +328,3 @@ class PISACTrainer(SACTrainer):
     algo = "pisac"
     use_pi = True
 
-
-def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
