@@ -49,7 +49,7 @@ class MPCParams:
     fz_max_factor: float = 10.0
     gravity_mps2: float = 9.81  # must match the simulator's gravity
     # OSQP tolerances, on forces in units of m*g. The relative one matters when the state
-    # error is large (docs/benchmarks-mpc.md: 1e-4 left up to 19 N of step-0 net force error
+    # error is large (docs/BENCHMARKS.md: 1e-4 left up to 19 N of step-0 net force error
     # on poorly warm-started states, 1e-5 under 3 N).
     eps_abs: float = 1e-4
     eps_rel: float = 1e-5
