@@ -18,10 +18,8 @@ from __future__ import annotations
 
 import itertools
 import math
-import signal
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,13 +33,8 @@ from piars.algos.ars import (
     step_weights,
     uses_normalization,
 )
-from piars.config import Config, dump_config
-from piars.experiment.checkpoint import (
-    atomic_write_text,
-    latest_checkpoint,
-    load_checkpoint,
-    save_checkpoint,
-)
+from piars.algos.trainer_base import TrainerBase, TrainSummary  # noqa: F401  (re-export)
+from piars.config import Config
 from piars.runtime.backends import Backend, make_backend
 from piars.runtime.noise import (
     STREAM_DIRECTIONS,
@@ -62,18 +55,7 @@ from piars.runtime.rollout import Broadcast, RolloutResult, RolloutSpec, WorkerS
 _BROADCAST_KEYS = itertools.count(1)
 
 
-@dataclass
-class TrainSummary:
-    iterations: int
-    episodes: int
-    env_steps: int
-    wall_s: float
-    last_eval_return: float
-    reached_target_at_episodes: int | None
-    stopped_by: str
-
-
-class ARSTrainer:
+class ARSTrainer(TrainerBase):
     """ARS (V1, V1-t, V2, V2-t) with a pluggable policy and backend."""
 
     algo = "ars"
@@ -271,38 +253,10 @@ class ARSTrainer:
         self.reached_target_at = state["reached_target_at"]
         self.load_extra_state(state["extra"])
 
-    def save_checkpoint(self) -> Path | None:
-        if self.run_dir is None:
-            return None
-        return save_checkpoint(self.run_dir / "checkpoints", self.iteration, self.state_dict(),
-                               self.algo, self.cfg.train.keep_checkpoints)
-
-    def resume(self) -> int:
-        """Load the latest checkpoint of `run_dir`; returns its iteration."""
-        if self.run_dir is None:
-            raise ValueError("resume needs a run folder")
-        payload = load_checkpoint(latest_checkpoint(self.run_dir), self.algo)
-        self.load_state_dict(payload["state"])
-        return self.iteration
-
     # ------------------------------------------------------------ the loop
 
-    def _stop_reason(self) -> str | None:
-        t = self.cfg.train
-        if t.max_iterations is not None and self.iteration >= t.max_iterations:
-            return "max_iterations"
-        if t.max_episodes is not None and self.episodes + 2 * self.cfg.ars.num_directions > \
-                t.max_episodes:
-            return "max_episodes"
-        if t.max_wall_s is not None and self.wall_s >= t.max_wall_s:
-            return "max_wall_s"
-        if self.reached_target_at is not None:
-            return "target_eval_return"
-        return None
-
-    def train(self, resumed: bool = False) -> TrainSummary:
-        """Iterate until a budget in `train` is spent; writes the run folder if there is one."""
-        return run_training_loop(self, resumed)
+    def episodes_per_iteration(self) -> int:
+        return 2 * self.cfg.ars.num_directions
 
     def _title(self) -> str:
         return f"{self.algo} {self.cfg.ars.variant} on {self.cfg.env.id} (seed {self.cfg.seed})"
@@ -311,63 +265,3 @@ class ARSTrainer:
         if self.backend is not None and self._owns_backend:
             self.backend.close()
             self.backend = None
-
-    def __enter__(self) -> ARSTrainer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
-def run_training_loop(trainer: Any, resumed: bool = False) -> TrainSummary:
-    """The loop every trainer shares: step, log, checkpoint and plot until a budget is spent.
-
-    `trainer` provides cfg, run_dir, logger, iteration, algo, the counters of `TrainSummary`,
-    step(), _log_row(), _stop_reason(), save_checkpoint(), _title() and _consistent (False
-    while an iteration is half applied, so that no checkpoint is written then).
-    """
-    from piars.experiment.logger import RunLogger
-    from piars.experiment.plots import plot_learning_curve
-    from piars.experiment.progress import Progress
-
-    t = trainer.cfg.train
-    if trainer.run_dir is not None:
-        trainer.run_dir.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(trainer.run_dir / "config.yaml", dump_config(trainer.cfg))
-        trainer.logger = RunLogger(trainer.run_dir, trainer.iteration if resumed else None)
-    progress = Progress(t.max_iterations, trainer.iteration, t.progress,
-                        desc=f"{trainer.algo} {trainer.cfg.env.id}")
-    stopped_by = "max_iterations"
-    previous = signal.getsignal(signal.SIGTERM)
-    if previous is signal.SIG_DFL:
-        # a terminated run saves its last complete iteration, like Ctrl-C
-        signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
-    try:
-        while (reason := trainer._stop_reason()) is None:
-            row = trainer.step()
-            trainer._log_row(row)
-            progress.update(row)
-            if trainer.run_dir is not None and trainer.iteration % t.checkpoint_every == 0:
-                trainer.save_checkpoint()
-                plot_learning_curve(trainer.run_dir / "metrics.csv",
-                                    trainer.run_dir / "learning_curve.png", trainer._title())
-        stopped_by = reason
-    except KeyboardInterrupt:
-        stopped_by = "interrupted"
-        raise
-    finally:
-        if previous is signal.SIG_DFL:
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        progress.close()
-        if trainer.run_dir is not None and trainer.iteration > 0 and trainer._consistent:
-            trainer.save_checkpoint()
-            plot_learning_curve(trainer.run_dir / "metrics.csv",
-                                trainer.run_dir / "learning_curve.png", trainer._title())
-        if trainer.logger is not None:
-            trainer.logger.close()
-    return TrainSummary(trainer.iteration, trainer.episodes, trainer.env_steps, trainer.wall_s,
-                        trainer.last_eval_return, trainer.reached_target_at, stopped_by)
-
-
-def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt

@@ -30,17 +30,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from piars.algos.ars_trainer import TrainSummary, run_training_loop
 from piars.algos.pi import PIConfig
 from piars.algos.piars import ReplayConfig
 from piars.algos.sac import SACAgent, SACConfig, TransitionReplay
+from piars.algos.trainer_base import TrainerBase
 from piars.config import Config
 from piars.errors import ConfigError
-from piars.experiment.checkpoint import (
-    latest_checkpoint,
-    load_checkpoint,
-    save_checkpoint,
-)
 from piars.nets.encoder import PROPRIO_KEY
 from piars.nets.policy import VisualPolicyConfig, observation_shapes
 from piars.runtime.noise import STREAM_ENV, STREAM_EVAL, STREAM_INIT, derive_seed, stream_rng
@@ -74,7 +69,7 @@ def network_config(config: Config) -> VisualPolicyConfig:
     return network
 
 
-class SACTrainer:
+class SACTrainer(TrainerBase):
     """SAC with the paper's network (phi shared by actor and critics, actor gradients stopped)."""
 
     algo = "sac"
@@ -274,38 +269,6 @@ class SACTrainer:
         self.last_eval_return = float(state["last_eval_return"])
         self.reached_target_at = state["reached_target_at"]
 
-    def save_checkpoint(self) -> Path | None:
-        if self.run_dir is None:
-            return None
-        return save_checkpoint(self.run_dir / "checkpoints", self.iteration, self.state_dict(),
-                               self.algo, self.cfg.train.keep_checkpoints)
-
-    def resume(self) -> int:
-        """Load the latest checkpoint of ``run_dir``; returns its iteration."""
-        if self.run_dir is None:
-            raise ValueError("resume needs a run folder")
-        payload = load_checkpoint(latest_checkpoint(self.run_dir), self.algo)
-        self.load_state_dict(payload["state"])
-        return self.iteration
-
-    # ------------------------------------------------------------ the loop
-
-    def _stop_reason(self) -> str | None:
-        t = self.cfg.train
-        if t.max_iterations is not None and self.iteration >= t.max_iterations:
-            return "max_iterations"
-        if t.max_episodes is not None and self.episodes >= t.max_episodes:
-            return "max_episodes"
-        if t.max_wall_s is not None and self.wall_s >= t.max_wall_s:
-            return "max_wall_s"
-        if self.reached_target_at is not None:
-            return "target_eval_return"
-        return None
-
-    def train(self, resumed: bool = False) -> TrainSummary:
-        """Iterate until a budget in ``train`` is spent; writes the run folder if there is one."""
-        return run_training_loop(self, resumed)
-
     def _title(self) -> str:
         return f"{self.algo} on {self.cfg.env.id} (seed {self.cfg.seed})"
 
@@ -315,11 +278,6 @@ class SACTrainer:
                 env.close()
         self.eval_env = None
 
-    def __enter__(self) -> SACTrainer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 class PISACTrainer(SACTrainer):
