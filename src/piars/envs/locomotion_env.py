@@ -102,6 +102,7 @@ class LocomotionEnv(gymnasium.Env):
         self.scene = scene
         self.task = task
         self.cameras = tuple(cameras)
+        self._last_depth: dict[str, np.ndarray] = {}
         self.config = config if config is not None else LocomotionEnvConfig()
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -324,6 +325,7 @@ class LocomotionEnv(gymnasium.Env):
             obs[cam.name] = np.asarray(
                 cam.observe(self.client, r.base_position_world, r.base_quaternion_xyzw, rng),
                 dtype=np.float32)
+            self._last_depth[cam.name] = obs[cam.name]  # what render() insets
         for key, value in self.task.extra_observation(self._state).items():
             obs[key] = np.asarray(value, dtype=np.float32)
         return obs
@@ -354,8 +356,14 @@ class LocomotionEnv(gymnasium.Env):
         _, _, rgba, _, _ = pybullet.getCameraImage(
             cfg.render_width_px, cfg.render_height_px, view, proj,
             renderer=pybullet.ER_TINY_RENDERER, physicsClientId=self.client)
-        return np.asarray(rgba, dtype=np.uint8).reshape(
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(
             cfg.render_height_px, cfg.render_width_px, 4)[:, :, :3]
+        if not self._last_depth:
+            return rgb
+        from piars.envs.rendering import compose_frame, depth_inset
+
+        insets = [(name, depth_inset(image)) for name, image in self._last_depth.items()]
+        return compose_frame(rgb, insets, None, None)
 
     def close(self) -> None:
         if self.client is not None and self.client >= 0:
