@@ -198,15 +198,7 @@ class ARSTrainer(TrainerBase):
             "grad_norm": float(np.linalg.norm(grad)),
             "theta_norm": float(np.linalg.norm(self.theta)),
         }
-        eval_s = 0.0
-        if self.cfg.eval.episodes > 0 and it % self.cfg.eval.every == 0:
-            mean, std, _ = self.evaluate(it)
-            eval_s = time.perf_counter() - t4
-            self.last_eval_return = mean
-            row["eval_return_mean"], row["eval_return_std"] = mean, std
-            target = self.cfg.train.target_eval_return
-            if target is not None and self.reached_target_at is None and mean >= target:
-                self.reached_target_at = self.episodes
+        eval_s = self._evaluate_if_due(it, row)
         elapsed = time.perf_counter() - t0
         self.wall_s += elapsed
         rollout_s = t2 - t1

@@ -225,15 +225,7 @@ class SACTrainer(TrainerBase):
             "replay_steps": float(self.replay.num_steps),
         }
         row.update({key: totals[key] / counts[key] for key in totals})
-        eval_s = 0.0
-        if self.cfg.eval.episodes > 0 and it % self.cfg.eval.every == 0:
-            mean, std, _ = self.evaluate(it)
-            eval_s = time.perf_counter() - t1
-            self.last_eval_return = mean
-            row["eval_return_mean"], row["eval_return_std"] = mean, std
-            target = self.cfg.train.target_eval_return
-            if target is not None and self.reached_target_at is None and mean >= target:
-                self.reached_target_at = self.episodes
+        eval_s = self._evaluate_if_due(it, row)
         elapsed = time.perf_counter() - t0
         self.wall_s += elapsed
         rollout_s = (t1 - t0) - update_s

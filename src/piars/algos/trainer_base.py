@@ -11,6 +11,7 @@ saved.
 from __future__ import annotations
 
 import signal
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,7 +43,8 @@ class TrainerBase:
     `train`), the counters ``iteration``, ``episodes``, ``env_steps``, ``wall_s``,
     ``last_eval_return``, ``reached_target_at`` and ``_consistent`` (False while an iteration
     is half applied, so that no checkpoint is written then), and the methods ``step``,
-    ``_log_row``, ``state_dict``, ``load_state_dict``.
+    ``_log_row``, ``state_dict``, ``load_state_dict`` and ``evaluate(iteration) -> (mean,
+    std, episodes)``.
     """
 
     algo: str
@@ -81,6 +83,22 @@ class TrainerBase:
         if self.reached_target_at is not None:
             return "target_eval_return"
         return None
+
+    def _evaluate_if_due(self, iteration: int, row: dict[str, float]) -> float:
+        """Every ``eval.every`` iterations: evaluate, add it to `row`, note a reached target.
+
+        Returns the seconds spent (0 when no evaluation was due).
+        """
+        if not (self.cfg.eval.episodes > 0 and iteration % self.cfg.eval.every == 0):
+            return 0.0
+        start = time.perf_counter()
+        mean, std, _ = self.evaluate(iteration)
+        self.last_eval_return = mean
+        row["eval_return_mean"], row["eval_return_std"] = mean, std
+        target = self.cfg.train.target_eval_return
+        if target is not None and self.reached_target_at is None and mean >= target:
+            self.reached_target_at = self.episodes
+        return time.perf_counter() - start
 
     def _title(self) -> str:
         return f"{self.algo} on {self.cfg.env.id} (seed {self.cfg.seed})"
