@@ -174,3 +174,14 @@ def test_v1_and_v2_differ_only_by_normalisation():
                            "backend.name=serial")) as v2:
         v2.step()
         assert v2.normalizer.count == 8 * 20  # every observation fed to the policy
+
+
+def test_fixed_evaluation_episodes_replay_the_same_seeds():
+    def eval_seeds(trainer, iteration):
+        return [s.env_seed for s in trainer.evaluation_specs(iteration)]
+
+    with ARSTrainer(_small("eval.episodes=3", "eval.fixed_episodes=true")) as fixed:
+        assert eval_seeds(fixed, 2) == eval_seeds(fixed, 7)
+        assert len(set(eval_seeds(fixed, 2))) == 3
+    with ARSTrainer(_small("eval.episodes=3")) as redrawn:
+        assert not set(eval_seeds(redrawn, 2)) & set(eval_seeds(redrawn, 7))

@@ -7,7 +7,13 @@ import pytest
 import torch
 from torch.nn import functional as F
 
-from piars.algos.pi import PIConfig, PITrainer, infonce_per_sample, reward_per_sample
+from piars.algos.pi import (
+    PIConfig,
+    PITrainer,
+    RewardMoments,
+    infonce_per_sample,
+    reward_per_sample,
+)
 from piars.errors import ConfigError
 from piars.nets.encoder import Encoder, init_parameters
 from piars.nets.pi_heads import PIAuxiliary, RewardModel
@@ -150,7 +156,9 @@ def test_both_losses_fall_on_a_predictable_sequence():
     # lr 1e-3 (the paper uses 1e-4) and batch 64 keep this test to a few seconds.
     trainer = make_trainer(seed=1, batch_size=64, learning_rate=1e-3)
     replay = filled_replay(episodes=60, length=40, seed=2)
-    trainer.encoder.normalizer.update(replay.sample(2000, np.random.default_rng(9))["obs"])
+    primer = replay.sample(2000, np.random.default_rng(9))
+    trainer.encoder.normalizer.update(primer["obs"])
+    trainer.reward_moments.update(primer["rewards"])  # so both evaluations use one scale
     held_out = replay.sample(256, np.random.default_rng(123))
     initial = trainer.evaluate(held_out)
     rng = np.random.default_rng(5)
@@ -214,6 +222,44 @@ def test_flat_ground_encoder_uses_proprio_as_the_future():
 
 def test_config_validation():
     for field, value in (("k", 0), ("batch_size", 1), ("learning_rate", 0.0),
-                         ("temperature", -1.0), ("reduction", "max")):
+                         ("temperature", -1.0), ("reduction", "max"),
+                         ("reward_normalization", "minmax")):
         with pytest.raises(ConfigError, match=f"pi.{field}"):
             PIConfig(**{field: value}).validate()
+
+
+def test_reward_moments_match_numpy_over_all_batches():
+    rng = np.random.default_rng(0)
+    batches = [rng.normal(0.3, 0.01, size=(n, 5)) for n in (1, 7, 64, 3)]
+    moments = RewardMoments()
+    for batch in batches:
+        moments.update(batch)
+    everything = np.concatenate([b.reshape(-1) for b in batches])
+    assert moments.count == everything.size
+    assert moments.mean == pytest.approx(everything.mean(), rel=1e-12)
+    assert moments.std == pytest.approx(everything.std(), rel=1e-9)
+    restored = RewardMoments()
+    restored.load_state_dict(moments.state_dict())
+    assert restored.state_dict() == moments.state_dict()
+
+
+@pytest.mark.parametrize("normalization", ["running", "none"])
+def test_reward_normalisation_makes_the_gradient_independent_of_reward_units(normalization):
+    # Rewards in metres-per-step or in hundredths of it, plus an offset: with the running
+    # normalisation PI's gradient is the same; without it the reward term's weight changes.
+    # (Gradients, not Adam steps, are compared: Adam's first step is ~lr * sign(g), which
+    # turns float32 rounding in near-zero gradients into differences of 2 lr.)
+    batch = filled_replay(episodes=8, length=20).sample(32, np.random.default_rng(0))
+    rescaled = dict(batch, rewards=0.01 * np.asarray(batch["rewards"]) + 0.5)
+    grads = []
+    for rewards_batch in (batch, rescaled):
+        trainer = make_trainer(seed=3, batch_size=32, reward_normalization=normalization)
+        if normalization == "running":
+            trainer.reward_moments.update(rewards_batch["rewards"])
+        trainer.total_loss(trainer.losses(rewards_batch)).backward()
+        grads.append(torch.cat([p.grad.reshape(-1) for p in trainer.parameters()]))
+    relative = float((grads[0] - grads[1]).norm() / grads[0].norm())
+    if normalization == "running":
+        assert relative < 1e-3
+    else:
+        assert relative > 1e-2

@@ -56,6 +56,9 @@ class ARSConfig:
 class EvalConfig:
     every: int = 10                    # evaluate the unperturbed policy every k iterations
     episodes: int = 10
+    # True: every evaluation replays the same episode seeds (the same courses), so the steps of
+    # a learning curve show the policy changing rather than the terrain being redrawn.
+    fixed_episodes: bool = False
 
 
 @dataclass

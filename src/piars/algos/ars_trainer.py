@@ -39,7 +39,6 @@ from piars.runtime.backends import Backend, make_backend
 from piars.runtime.noise import (
     STREAM_DIRECTIONS,
     STREAM_ENV,
-    STREAM_EVAL,
     STREAM_INIT,
     STREAM_RECORD,
     STREAM_TABLE,
@@ -152,8 +151,8 @@ class ARSTrainer(TrainerBase):
         return offsets, specs
 
     def evaluation_specs(self, iteration: int) -> list[RolloutSpec]:
-        return [RolloutSpec(k, 0, -1, derive_seed(self.cfg.seed, STREAM_EVAL, iteration, k),
-                            train=False) for k in range(self.cfg.eval.episodes)]
+        return [RolloutSpec(k, 0, -1, self.evaluation_seed(iteration, k), train=False)
+                for k in range(self.cfg.eval.episodes)]
 
     def evaluate(self, iteration: int) -> tuple[float, float, int]:
         results = self.backend.run(self._broadcast(), self.evaluation_specs(iteration))

@@ -7,6 +7,10 @@ For a sub-trajectory tau = (s_t, a_t..a_{t+k-1}, r_t..r_{t+k-1}, s_{t+k}):
   This equals the cross-entropy of the row-softmax against the diagonal minus log B, so it lies
   in [-log B, inf) and -L_nce is a lower bound of the mutual information I(z_t; s^v_{t+k}).
 - Reward: L_r(b) = sum_{j<k} (r_hat_{t+j} - r_{t+j})^2, r_hat from the recurrent model g.
+  By default the targets are normalised, r <- (r - mean) / std with running moments of every
+  sampled reward (``reward_normalization="running"``); the paper uses raw rewards, but ours
+  (forward progress per 50 ms step, at most ~0.02) would make this term ~1e-4 of InfoNCE and
+  teach phi nothing about rewards (docs/NETWORKS.md, representation check).
 
 Reduction over the batch: SPEC says the total loss is summed over the batch (``reduction="sum"``,
 the default); ``"mean"`` divides by B. With Adam the two give the same updates apart from
@@ -33,6 +37,9 @@ from piars.nets.encoder import Encoder, init_parameters
 from piars.nets.pi_heads import PIAuxiliary
 
 REDUCTIONS = ("sum", "mean")
+REWARD_NORMALIZATIONS = ("running", "none")
+# Below this the reward std is taken as 1 (a batch of equal rewards would divide by 0).
+MIN_REWARD_STD = 1e-6
 
 
 @dataclass
@@ -47,6 +54,10 @@ class PIConfig:
     reward_weight: float = 1.0
     reduction: str = "sum"
     max_grad_norm: float | None = None
+    # "running": the reward loss sees (r - mean) / std with the running moments of every reward
+    # sampled so far, so its weight against InfoNCE does not depend on the task's reward units
+    # (per-step progress rewards of ~0.01 m otherwise make it vanish). "none": raw rewards.
+    reward_normalization: str = "running"
 
     def validate(self) -> None:
         if int(self.k) < 1:
@@ -65,6 +76,9 @@ class PIConfig:
             raise ConfigError(f"pi.reward_weight: must be >= 0, got {self.reward_weight}")
         if self.reduction not in REDUCTIONS:
             raise ConfigError(f"pi.reduction: {self.reduction!r}; allowed: {', '.join(REDUCTIONS)}")
+        if self.reward_normalization not in REWARD_NORMALIZATIONS:
+            raise ConfigError(f"pi.reward_normalization: {self.reward_normalization!r}; "
+                              f"allowed: {', '.join(REWARD_NORMALIZATIONS)}")
         if self.max_grad_norm is not None and not self.max_grad_norm > 0:
             raise ConfigError(f"pi.max_grad_norm: must be > 0 or null, got {self.max_grad_norm}")
 
@@ -81,6 +95,41 @@ def infonce_per_sample(logits: torch.Tensor) -> torch.Tensor:
 def reward_per_sample(predicted: torch.Tensor, rewards: torch.Tensor) -> torch.Tensor:
     """Sum over the k steps of the squared reward error, (B, k) -> (B,)."""
     return ((predicted - rewards) ** 2).sum(dim=1)
+
+
+class RewardMoments:
+    """Running count, mean and sum of squared deviations of rewards (Chan et al.'s merge)."""
+
+    def __init__(self) -> None:
+        self.count, self.mean, self.m2 = 0, 0.0, 0.0
+
+    def update(self, rewards: np.ndarray) -> None:
+        values = np.asarray(rewards, np.float64).reshape(-1)
+        n = values.size
+        if n == 0:
+            return
+        batch_mean = float(values.mean())
+        batch_m2 = float(((values - batch_mean) ** 2).sum())
+        total = self.count + n
+        delta = batch_mean - self.mean
+        self.mean += delta * n / total
+        self.m2 += batch_m2 + delta * delta * self.count * n / total
+        self.count = total
+
+    @property
+    def std(self) -> float:
+        std = math.sqrt(self.m2 / self.count) if self.count > 0 else 1.0
+        return std if std > MIN_REWARD_STD else 1.0
+
+    def normalize(self, rewards: torch.Tensor) -> torch.Tensor:
+        return (rewards - self.mean) / self.std
+
+    def state_dict(self) -> dict[str, float]:
+        return {"count": self.count, "mean": self.mean, "m2": self.m2}
+
+    def load_state_dict(self, state: Mapping[str, float]) -> None:
+        self.count = int(state["count"])
+        self.mean, self.m2 = float(state["mean"]), float(state["m2"])
 
 
 def _tensor(value: Any) -> torch.Tensor:
@@ -114,6 +163,7 @@ class PITrainer:
                                    temperature=config.temperature)
         init_parameters(self.aux, generator)
         self.optimizer = torch.optim.Adam(self.parameters(), lr=config.learning_rate)
+        self.reward_moments = RewardMoments()
         self.num_steps = 0
 
     def parameters(self) -> list[torch.nn.Parameter]:
@@ -129,6 +179,8 @@ class PITrainer:
         if rewards.shape != actions.shape[:2]:
             raise ValueError(f"batch rewards: expected {tuple(actions.shape[:2])}, "
                              f"got {tuple(rewards.shape)}")
+        if self.config.reward_normalization == "running":
+            rewards = self.reward_moments.normalize(rewards)
         z = self.encoder(batch["obs"])
         z_past = self.aux.past(z)
         z_future = self.aux.future(self.encoder.future_features(batch["next_obs"]))
@@ -148,6 +200,8 @@ class PITrainer:
         """One Adam step; returns per-sample mean losses and the InfoNCE top-1 accuracy."""
         self.encoder.train()
         self.aux.train()
+        if self.config.reward_normalization == "running":
+            self.reward_moments.update(np.asarray(batch["rewards"]))
         terms = self.losses(batch)
         loss = self.total_loss(terms)
         self.optimizer.zero_grad(set_to_none=True)
@@ -185,6 +239,7 @@ class PITrainer:
             "encoder": self.encoder.state_dict(),
             "aux": self.aux.state_dict(),
             "optimizer": self.optimizer.state_dict(),
+            "reward_moments": self.reward_moments.state_dict(),
             "num_steps": self.num_steps,
         }
 
@@ -192,4 +247,7 @@ class PITrainer:
         self.encoder.load_state_dict(state["encoder"])
         self.aux.load_state_dict(state["aux"])
         self.optimizer.load_state_dict(state["optimizer"])
+        self.reward_moments = RewardMoments()
+        if "reward_moments" in state:  # checkpoints from before the normalisation have none
+            self.reward_moments.load_state_dict(state["reward_moments"])
         self.num_steps = int(state["num_steps"])

@@ -38,7 +38,7 @@ from piars.config import Config
 from piars.errors import ConfigError
 from piars.nets.encoder import PROPRIO_KEY
 from piars.nets.policy import VisualPolicyConfig, observation_shapes
-from piars.runtime.noise import STREAM_ENV, STREAM_EVAL, STREAM_INIT, derive_seed, stream_rng
+from piars.runtime.noise import STREAM_ENV, STREAM_INIT, derive_seed, stream_rng
 from piars.runtime.replay import stack_observations
 from piars.runtime.rollout import make_env
 
@@ -178,8 +178,7 @@ class SACTrainer(TrainerBase):
             self.eval_env = make_env(c.id, c.kwargs, c.max_episode_steps)
         returns, steps = [], 0
         for k in range(self.cfg.eval.episodes):
-            raw, _ = self.eval_env.reset(seed=derive_seed(self.cfg.seed, STREAM_EVAL,
-                                                          iteration, k))
+            raw, _ = self.eval_env.reset(seed=self.evaluation_seed(iteration, k))
             total = 0.0
             while True:
                 action = self.agent.act(self._obs(raw), deterministic=True)

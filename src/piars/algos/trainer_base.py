@@ -23,6 +23,7 @@ from piars.experiment.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
+from piars.runtime.noise import STREAM_EVAL, derive_seed
 
 
 @dataclass
@@ -83,6 +84,12 @@ class TrainerBase:
         if self.reached_target_at is not None:
             return "target_eval_return"
         return None
+
+    def evaluation_seed(self, iteration: int, episode: int) -> int:
+        """The environment seed of evaluation episode `episode` at `iteration`."""
+        if self.cfg.eval.fixed_episodes:
+            return derive_seed(self.cfg.seed, STREAM_EVAL, episode)
+        return derive_seed(self.cfg.seed, STREAM_EVAL, iteration, episode)
 
     def _evaluate_if_due(self, iteration: int, row: dict[str, float]) -> float:
         """Every ``eval.every`` iterations: evaluate, add it to `row`, note a reached target.
