@@ -12,6 +12,7 @@
 
 Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/pi_representation.py
      [--episodes 60] [--horizon 100] [--pi-steps 400] [--batch 256] [--cache data.pkl]
+     [--reward-normalization running|none]
 """
 
 from __future__ import annotations
@@ -113,6 +114,7 @@ def main() -> None:
     parser.add_argument("--lr", type=float, default=1e-4)
     parser.add_argument("--temperature", type=float, default=1.0)
     parser.add_argument("--reward-weight", type=float, default=1.0)
+    parser.add_argument("--reward-normalization", default="running", choices=("running", "none"))
     parser.add_argument("--init", default="scaled", choices=("scaled", "torch"))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cache", type=Path, default=None,
@@ -146,7 +148,8 @@ def main() -> None:
 
     trainer = PITrainer(encoder, int(act_space.shape[0]),
                         PIConfig(k=args.k, batch_size=args.batch, learning_rate=args.lr,
-                                 temperature=args.temperature, reward_weight=args.reward_weight),
+                                 temperature=args.temperature, reward_weight=args.reward_weight,
+                                 reward_normalization=args.reward_normalization),
                         torch.Generator().manual_seed(args.seed + 1))
     t0 = time.perf_counter()
     for step in range(1, args.pi_steps + 1):

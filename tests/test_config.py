@@ -108,3 +108,17 @@ def test_algorithms_can_register_their_own_sections():
     finally:
         del registry.ALGORITHMS["toy"]
         del sys.modules["_piars_test_algo"]
+
+
+@pytest.mark.parametrize(("preset", "override", "pattern"), [
+    ("piars_quick", "pi.k=0", r"pi.k: must be an integer >= 1"),
+    ("piars_quick", "pi.reward_normalization=minmax",
+     r"pi.reward_normalization: 'minmax'; allowed"),
+    ("piars_quick", "replay.capacity_steps=1", r"replay.capacity_steps: must be >= 2"),
+    ("demo", "sac.batch_size=0", r"sac\.batch_size"),
+])
+def test_algorithm_sections_are_checked_when_the_config_loads(preset, override, pattern):
+    algo = "sac" if override.startswith("sac.") else "piars"
+    with pytest.raises(ConfigError, match=pattern) as info:
+        load_config(preset, overrides=[f"algo={algo}", override], validate_env=False)
+    assert "\n" not in str(info.value)

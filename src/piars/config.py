@@ -337,6 +337,10 @@ def validate(cfg: Config, check_env: bool = True) -> None:
     if cfg.policy.name not in POLICIES:
         raise ConfigError(f"policy.name={cfg.policy.name!r} is unknown "
                           f"(allowed: {', '.join(POLICIES)})")
+    for section in cfg.extra.values():  # the algorithm's own sections (pi, replay, sac)
+        check = getattr(section, "validate", None)
+        if callable(check):
+            check()
     if check_env:
         check_env_id(cfg.env.id)
 
