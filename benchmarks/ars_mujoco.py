@@ -1,8 +1,8 @@
 """Mania et al. 2018, Table 1, on Gymnasium v5: episodes until ARS reaches a reward threshold.
 
-The threshold counts as reached at the first evaluation (every iteration; 10 episodes of the
-unperturbed policy, not counted as training episodes) whose mean return reaches it. One line per
-seed, then per task:
+The threshold counts as reached at the first evaluation (every iteration by default; 10
+episodes of the unperturbed policy, not counted as training episodes) whose mean return reaches
+it. One line per seed, then per task:
 RESULT env=<id> variant=<v> median_episodes=<n> paper_episodes=<n> ratio=<x> wall_s=<s>
 steps_per_s=<x>
 
@@ -30,7 +30,8 @@ TASKS = {
 
 def run_seed(env_id: str, seed: int, args: argparse.Namespace) -> dict[str, float]:
     preset, threshold, _, budget = TASKS[env_id]
-    overrides = [f"seed={seed}", "eval.every=1", f"eval.episodes={args.eval_episodes}",
+    overrides = [f"seed={seed}", f"eval.every={args.eval_every}",
+                 f"eval.episodes={args.eval_episodes}",
                  f"train.target_eval_return={threshold}",
                  f"train.max_episodes={args.max_episodes or budget}", "train.max_iterations=null",
                  "train.progress=false", f"backend.name={args.backend}"]
@@ -61,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="training-episode budget per seed (default: 1000 Swimmer, 10000 "
                         "HalfCheetah)")
     p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--eval-every", type=int, default=1, help="iterations between evaluations")
     p.add_argument("--run-root", default=None,
                    help="write a run folder per seed here (metrics.csv, curve, checkpoints)")
     args = p.parse_args(argv)

@@ -142,6 +142,11 @@ def main() -> None:
     for obs, actions, rewards, _ in train:
         replay.add_episode({key: obs[key] for key in encoder.observation_shapes}, actions,
                            rewards)
+    test_replay = ReplayBuffer(steps + len(data), args.k, encoder.observation_shapes,
+                               int(act_space.shape[0]), depth_keys=encoder.camera_keys)
+    for obs, actions, rewards, _ in test:
+        test_replay.add_episode({key: obs[key] for key in encoder.observation_shapes}, actions,
+                                rewards)
     rng = np.random.default_rng(args.seed)
     encoder.normalizer.update(replay.sample(min(4096, 8 * replay.num_valid_starts), rng)["obs"])
     random_encoder = copy.deepcopy(encoder)
@@ -151,12 +156,16 @@ def main() -> None:
                                  temperature=args.temperature, reward_weight=args.reward_weight,
                                  reward_normalization=args.reward_normalization),
                         torch.Generator().manual_seed(args.seed + 1))
+    held_out = test_replay.sample(args.batch, np.random.default_rng(args.seed + 2))
     t0 = time.perf_counter()
     for step in range(1, args.pi_steps + 1):
         metrics = trainer.step(replay.sample(args.batch, rng))
         if step % max(1, args.pi_steps // 5) == 0:
-            print(f"PI step {step}: infonce {metrics['pi/infonce']:.3f} reward "
-                  f"{metrics['pi/reward']:.4f} accuracy {metrics['pi/accuracy']:.3f}")
+            test_metrics = trainer.evaluate(held_out)
+            print(f"PI step {step}: train infonce {metrics['pi/infonce']:.3f} reward "
+                  f"{metrics['pi/reward']:.4f} accuracy {metrics['pi/accuracy']:.3f}; "
+                  f"held-out infonce {test_metrics['pi/infonce']:.3f} "
+                  f"reward {test_metrics['pi/reward']:.4f}")
     print(f"PI training: {time.perf_counter() - t0:.0f} s")
 
     for name, enc in (("random encoder", random_encoder), ("PI-trained encoder", encoder)):
@@ -164,8 +173,10 @@ def main() -> None:
         z_test, r_test, g_test = probe_features(enc, test, args.k)
         r2_reward = ridge_r2(z_train, r_train, z_test, r_test)
         r2_gap = ridge_r2(z_train, g_train, z_test, g_test)
+        saturated = float((np.abs(z_test) > 0.95).mean())
         print(f"{name}: probe R^2 next {args.k} rewards {r2_reward:.3f}, "
-              f"distance to next gap {r2_gap:.3f} (train {len(z_train)}, test {len(z_test)})")
+              f"distance to next gap {r2_gap:.3f} (train {len(z_train)}, test {len(z_test)}); "
+              f"mean |z| {np.abs(z_test).mean():.3f}, share |z| > 0.95 {saturated:.3f}")
 
 
 if __name__ == "__main__":
