@@ -40,7 +40,12 @@ from piars.algos.pi import PIConfig, PITrainer
 from piars.config import Config
 from piars.errors import ConfigError
 from piars.nets.encoder import PROPRIO_KEY
-from piars.nets.policy import VisualPolicy, VisualPolicyConfig, make_visual_policy
+from piars.nets.policy import (
+    VisualPolicy,
+    VisualPolicyConfig,
+    make_visual_policy,
+    visual_policy_config,
+)
 from piars.runtime.backends import Backend
 from piars.runtime.noise import derive_seed, stream_rng
 from piars.runtime.replay import DEPTH_FORMATS, ReplayBuffer
@@ -73,21 +78,9 @@ class ReplayConfig:
 
 
 def _network_config(config: Config) -> VisualPolicyConfig:
-    if config.policy.name not in (POLICY_NAME, "linear"):
-        raise ConfigError(f"policy.name={config.policy.name!r}: algo={config.algo} uses the "
-                          f"paper's network (allowed: {POLICY_NAME})")
-    fields = set(VisualPolicyConfig.__dataclass_fields__)
-    unknown = sorted(set(config.policy.kwargs) - fields)
-    if unknown:
-        raise ConfigError(f"policy.kwargs: unknown {unknown}; allowed: {', '.join(sorted(fields))}")
-    values = dict(config.policy.kwargs)
-    if "head_hidden" in values:
-        values["head_hidden"] = tuple(int(h) for h in values["head_hidden"])
     # The engine normalises observations (V2 variants); the network must not do it again.
-    values["normalize_observations"] = False
-    network = VisualPolicyConfig(**values)
-    network.validate()
-    return network
+    return visual_policy_config(config.policy.name, config.policy.kwargs, config.algo,
+                                normalize_observations=False)
 
 
 class _VisualPolicyTrainer(ARSTrainer):

@@ -35,9 +35,8 @@ from piars.algos.piars import ReplayConfig
 from piars.algos.sac import SACAgent, SACConfig, TransitionReplay
 from piars.algos.trainer_base import TrainerBase
 from piars.config import Config
-from piars.errors import ConfigError
 from piars.nets.encoder import PROPRIO_KEY
-from piars.nets.policy import VisualPolicyConfig, observation_shapes
+from piars.nets.policy import VisualPolicyConfig, observation_shapes, visual_policy_config
 from piars.runtime.noise import STREAM_ENV, STREAM_INIT, derive_seed, stream_rng
 from piars.runtime.replay import stack_observations
 from piars.runtime.rollout import make_env
@@ -49,24 +48,9 @@ STREAM_SAC_SAMPLE = 113
 STREAM_SAC_WARMUP = 114
 STREAM_SAC_PI_INIT = 115
 
-POLICY_NAMES = ("visual", "linear")  # linear: the Config default, meaning "not set"
-
-
 def network_config(config: Config) -> VisualPolicyConfig:
     """The paper's network sizes from ``policy.kwargs`` (VisualPolicyConfig fields)."""
-    if config.policy.name not in POLICY_NAMES:
-        raise ConfigError(f"policy.name={config.policy.name!r}: algo={config.algo} uses the "
-                          f"paper's network (allowed: visual)")
-    fields = set(VisualPolicyConfig.__dataclass_fields__)
-    unknown = sorted(set(config.policy.kwargs) - fields)
-    if unknown:
-        raise ConfigError(f"policy.kwargs: unknown {unknown}; allowed: {', '.join(sorted(fields))}")
-    values = dict(config.policy.kwargs)
-    if "head_hidden" in values:
-        values["head_hidden"] = tuple(int(h) for h in values["head_hidden"])
-    network = VisualPolicyConfig(**values)
-    network.validate()
-    return network
+    return visual_policy_config(config.policy.name, config.policy.kwargs, config.algo)
 
 
 class SACTrainer(TrainerBase):

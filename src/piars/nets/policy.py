@@ -60,6 +60,33 @@ class VisualPolicyConfig:
                               f"got {self.head_hidden}")
 
 
+# policy.name values that mean the paper's network; "linear" is the Config default ("not set").
+VISUAL_POLICY_NAMES = ("visual", "linear")
+
+
+def visual_policy_config(policy_name: str, policy_kwargs: Mapping[str, object], algo: str,
+                         **fixed: object) -> VisualPolicyConfig:
+    """The paper's network from ``policy.kwargs`` (VisualPolicyConfig fields), validated.
+
+    ``fixed`` sets fields the algorithm decides (PI-ARS: ``normalize_observations=False``,
+    because the ARS engine already normalises).
+    """
+    if policy_name not in VISUAL_POLICY_NAMES:
+        raise ConfigError(f"policy.name={policy_name!r}: algo={algo} uses the paper's network "
+                          f"(allowed: visual)")
+    fields = set(VisualPolicyConfig.__dataclass_fields__)
+    unknown = sorted(set(policy_kwargs) - fields)
+    if unknown:
+        raise ConfigError(f"policy.kwargs: unknown {unknown}; allowed: {', '.join(sorted(fields))}")
+    values = dict(policy_kwargs)
+    if "head_hidden" in values:
+        values["head_hidden"] = tuple(int(h) for h in values["head_hidden"])
+    values.update(fixed)
+    network = VisualPolicyConfig(**values)
+    network.validate()
+    return network
+
+
 class VisualPolicy(nn.Module):
     """obs dict -> action. ``encoder`` is phi, ``head`` is theta."""
 
