@@ -11,7 +11,7 @@
    encoder and for the same encoder at its random initialisation.
 
 Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/pi_representation.py
-     [--episodes 60] [--horizon 100] [--pi-steps 400] [--batch 256] [--cache data.pkl]
+     [--episodes 300] [--horizon 100] [--pi-steps 1000] [--batch 256] [--cache data.pkl]
      [--reward-normalization running|none]
 """
 
@@ -106,9 +106,9 @@ def ridge_r2(x_train, y_train, x_test, y_test, alpha: float = 1e-2) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--env", default="piars/UnevenSteppingStones-v0")
-    parser.add_argument("--episodes", type=int, default=60)
+    parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--horizon", type=int, default=100)
-    parser.add_argument("--pi-steps", type=int, default=400)
+    parser.add_argument("--pi-steps", type=int, default=1000)
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--k", type=int, default=5)
     parser.add_argument("--lr", type=float, default=1e-4)
