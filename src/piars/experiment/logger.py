@@ -26,19 +26,22 @@ class RunLogger:
     """Appends iteration rows to ``metrics.csv`` and scalars to TensorBoard.
 
     On resume from iteration k the CSV keeps its rows up to k (later rows are recomputed
-    identically) and TensorBoard purges later steps.
+    identically) and TensorBoard purges later steps. Rows are not kept in memory: a row is
+    appended to the file, and the file is read back and rewritten only when a new column
+    appears (the evaluation columns, at the first evaluation), so memory stays flat however
+    long the run.
     """
 
     def __init__(self, run_dir: Path, resume_iteration: int | None = None,
                  tensorboard: bool = True) -> None:
         self.run_dir = Path(run_dir)
         self.csv_path = self.run_dir / "metrics.csv"
-        self.rows: list[dict[str, float]] = []
+        rows: list[dict[str, float]] = []
         if resume_iteration is not None:
-            self.rows = [r for r in read_metrics(self.csv_path)
-                         if r.get("iteration", math.inf) <= resume_iteration]
-        self.columns: list[str] = list(self.rows[0]) if self.rows else []
-        self._rewrite()
+            rows = [r for r in read_metrics(self.csv_path)
+                    if r.get("iteration", math.inf) <= resume_iteration]
+        self.columns: list[str] = list(rows[0]) if rows else []
+        self._rewrite(rows)
         self._writer = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
@@ -46,18 +49,18 @@ class RunLogger:
             purge = None if resume_iteration is None else resume_iteration + 1
             self._writer = SummaryWriter(str(self.run_dir / "tensorboard"), purge_step=purge)
 
-    def _rewrite(self) -> None:
+    def _rewrite(self, rows: list[dict[str, float]]) -> None:
         lines = [",".join(self.columns)] if self.columns else []
-        lines += [",".join(_fmt(r.get(c)) for c in self.columns) for r in self.rows]
+        lines += [",".join(_fmt(r.get(c)) for c in self.columns) for r in rows]
         atomic_write_text(self.csv_path, "\n".join(lines) + ("\n" if lines else ""))
 
     def log(self, iteration: int, metrics: Mapping[str, float]) -> None:
         row = {"iteration": float(iteration), **{k: float(v) for k, v in metrics.items()}}
-        self.rows.append(row)
         new = [k for k in row if k not in self.columns]
         if new or not self.columns:
+            earlier = read_metrics(self.csv_path) if self.columns else []
             self.columns += new
-            self._rewrite()
+            self._rewrite([*earlier, row])
         else:
             with self.csv_path.open("a") as f:
                 f.write(",".join(_fmt(row.get(c)) for c in self.columns) + "\n")
