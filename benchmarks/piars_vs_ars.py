@@ -1,0 +1,120 @@
+"""PI-ARS against end-to-end ARS at one machine's scale (issue 5, docs/RESULTS.md section 2).
+
+Runs `piars train` for every (task, algorithm, seed) with the quick presets and the same
+episode budget, in `--lanes` parallel processes (serial backend each, one core per lane), one
+run folder per run under `--root`. A run folder that already holds a finished run (a `done`
+marker) is skipped, so an interrupted comparison continues where it stopped. Then, per task,
+`piars plot` draws the mean and standard error of the evaluation return of each algorithm and
+a table of first and final evaluations is printed.
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/piars_vs_ars.py \
+        --tasks UnevenSteppingStones IndoorNavigation --seeds 0 1 2 --episodes 256 \
+        --root runs/piars_vs_ars --figures docs/figures
+
+Every evaluation uses the same `--eval-episodes` courses (`eval.fixed_episodes=true`), so a
+curve shows the policy changing, not the terrain being redrawn. Indoor navigation uses the
+paper's k = 30 for PI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import os
+import statistics
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from piars.experiment.logger import read_metrics
+
+PRESETS = {"piars": "piars_quick", "ars_e2e": "ars_e2e_quick"}
+PI_K = {"IndoorNavigation": 30}  # the paper's k per task; 5 elsewhere (the preset's)
+
+
+def run_one(root: Path, task: str, algo: str, seed: int, args: argparse.Namespace) -> Path:
+    run_dir = root / f"{task}-{PRESETS[algo]}-s{seed}"
+    if (run_dir / "done").is_file():
+        return run_dir
+    if run_dir.exists():  # an unfinished earlier attempt: start it again from scratch
+        for path in sorted(run_dir.rglob("*"), reverse=True):
+            path.unlink() if path.is_file() else path.rmdir()
+        run_dir.rmdir()
+    overrides = [f"seed={seed}", f"env.id=piars/{task}-v0",
+                 f"ars.num_directions={args.directions}", f"ars.top_directions={args.top}",
+                 f"train.max_episodes={args.episodes}", f"eval.every={args.eval_every}",
+                 f"eval.episodes={args.eval_episodes}", "eval.fixed_episodes=true"]
+    if algo == "piars" and task in PI_K:
+        overrides.append(f"pi.k={PI_K[task]}")
+    command = [sys.executable, "-m", "piars.cli", "train", "--preset", PRESETS[algo],
+               *overrides, "--backend", "serial", "--no-progress", "--run-dir", str(run_dir)]
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    with open(root / f"{run_dir.name}.log", "w") as log:
+        result = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, env=env)
+    if result.returncode != 0:
+        raise RuntimeError(f"{run_dir.name} failed with exit code {result.returncode}; "
+                           f"see {root / (run_dir.name + '.log')}")
+    (run_dir / "done").touch()
+    return run_dir
+
+
+def summary_rows(run_dirs: list[Path], episodes: int) -> list[str]:
+    """Markdown rows: algo, runs, first and final evaluation (mean +- s.e.), per-run finals."""
+    rows = []
+    for algo in PRESETS:
+        firsts, finals = [], []
+        for run_dir in run_dirs:
+            if f"-{PRESETS[algo]}-s" not in run_dir.name:
+                continue
+            evals = [r for r in read_metrics(run_dir / "metrics.csv")
+                     if r["episodes"] <= episodes and math.isfinite(r["eval_return_mean"])]
+            firsts.append(evals[0]["eval_return_mean"])
+            finals.append(evals[-1]["eval_return_mean"])
+        n = len(finals)
+        se = statistics.stdev(finals) / math.sqrt(n) if n > 1 else math.nan
+        rows.append(f"| {algo} | {n} | {episodes} | {statistics.mean(firsts):.3f} | "
+                    f"{statistics.mean(finals):.3f} +- {se:.3f} | "
+                    f"{', '.join(f'{v:.2f}' for v in finals)} |")
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--tasks", nargs="+", default=["UnevenSteppingStones", "IndoorNavigation"])
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    p.add_argument("--episodes", type=int, default=256, help="training episodes per run")
+    p.add_argument("--directions", type=int, default=4)
+    p.add_argument("--top", type=int, default=2)
+    p.add_argument("--eval-every", type=int, default=4)
+    p.add_argument("--eval-episodes", type=int, default=5)
+    p.add_argument("--lanes", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--root", type=Path, default=Path("runs/piars_vs_ars"))
+    p.add_argument("--figures", type=Path, default=None, help="default: --root")
+    args = p.parse_args(argv)
+    args.root.mkdir(parents=True, exist_ok=True)
+    figures = args.figures or args.root
+    figures.mkdir(parents=True, exist_ok=True)
+
+    # seed-major order, so a comparison stopped early still has every (task, algo) pair
+    jobs = [(task, algo, seed) for seed, task, algo
+            in itertools.product(args.seeds, args.tasks, PRESETS)]
+    with ThreadPoolExecutor(max_workers=args.lanes) as pool:
+        done = list(pool.map(lambda job: run_one(args.root, *job, args), jobs))
+
+    for task in args.tasks:
+        run_dirs = [d for d, (t, _, _) in zip(done, jobs, strict=True) if t == task]
+        out = figures / f"{task}_piars_vs_ars.png"
+        subprocess.run([sys.executable, "-m", "piars.cli", "plot", *map(str, run_dirs),
+                        "--out", str(out), "--title",
+                        f"{task}: {args.directions} directions, {len(args.seeds)} seeds"],
+                       check=True)
+        print(f"\n{task}\n| algo | runs | episodes | first eval (mean) | final eval (mean +- s.e.) "
+              f"| per-run final evals |\n|---|---|---|---|---|---|")
+        print("\n".join(summary_rows(run_dirs, args.episodes)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
