@@ -6,7 +6,12 @@ Prints two figures:
 - the rollout throughput (env steps per second inside `Backend.run`) of Ray with 2 workers over
   Ray with 1 worker, on the same iterations.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/ars_overhead.py [--iterations 4] [--backend ray]
+With `--rounds R` the two settings alternate R times (1, 2, 1, 2, ...) and the RESULT line gives
+the median of the R ratios, so that a slow spell of a shared machine does not fall on one
+setting only; each round's ratio is printed too.
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/ars_overhead.py [--iterations 4] [--rounds 1]
+        [--backend ray]
 """
 
 from __future__ import annotations
@@ -45,20 +50,26 @@ def measure(backend: str, workers: int, iterations: int) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--iterations", type=int, default=4, help="timed iterations per setting")
+    p.add_argument("--rounds", type=int, default=1, help="alternations of 1 and 2 workers")
     p.add_argument("--backend", default="ray", choices=("serial", "pool", "ray"))
     args = p.parse_args(argv)
 
-    one = measure(args.backend, 1, args.iterations)
-    print(f"{args.backend} workers=1: {one['rollout_steps_per_s']:.0f} steps/s in rollouts, "
-          f"iteration {one['iteration_s']:.2f} s, learner {one['learner_ms']:.1f} ms "
-          f"({100 * one['learner_share']:.3g}%), start {one['start_s']:.1f} s", flush=True)
-    two = measure(args.backend, 2, args.iterations)
-    print(f"{args.backend} workers=2: {two['rollout_steps_per_s']:.0f} steps/s in rollouts, "
-          f"iteration {two['iteration_s']:.2f} s, learner {two['learner_ms']:.1f} ms "
-          f"({100 * two['learner_share']:.3g}%), start {two['start_s']:.1f} s", flush=True)
-    speedup = two["rollout_steps_per_s"] / one["rollout_steps_per_s"]
-    print(f"RESULT learner_share_outside_rollouts={100 * two['learner_share']:.3g}% (goal <= 5%) "
-          f"{args.backend}_2_workers_over_1={speedup:.2f}x (goal >= 1.8x)")
+    ratios, shares = [], []
+    for round_index in range(1, args.rounds + 1):
+        results = {}
+        for workers in (1, 2):
+            r = results[workers] = measure(args.backend, workers, args.iterations)
+            print(f"round {round_index} {args.backend} workers={workers}: "
+                  f"{r['rollout_steps_per_s']:.0f} steps/s in rollouts, iteration "
+                  f"{r['iteration_s']:.2f} s, learner {r['learner_ms']:.1f} ms "
+                  f"({100 * r['learner_share']:.3g}%), start {r['start_s']:.1f} s", flush=True)
+        ratios.append(results[2]["rollout_steps_per_s"] / results[1]["rollout_steps_per_s"])
+        shares.append(results[2]["learner_share"])
+        print(f"round {round_index}: 2 workers over 1 = {ratios[-1]:.2f}x", flush=True)
+    print(f"RESULT learner_share_outside_rollouts={100 * statistics.median(shares):.3g}% "
+          f"(goal <= 5%) {args.backend}_2_workers_over_1={statistics.median(ratios):.2f}x "
+          f"(goal >= 1.8x; median of {args.rounds} rounds, range "
+          f"{min(ratios):.2f}-{max(ratios):.2f})")
     return 0
 
 
