@@ -60,6 +60,18 @@ class VisualPolicyConfig:
                               f"got {self.head_hidden}")
 
 
+def _config_fields(policy_kwargs: Mapping[str, object]) -> dict[str, object]:
+    """``policy.kwargs`` checked against VisualPolicyConfig's fields, YAML lists made tuples."""
+    fields = set(VisualPolicyConfig.__dataclass_fields__)
+    unknown = sorted(set(policy_kwargs) - fields)
+    if unknown:
+        raise ConfigError(f"policy.kwargs: unknown {unknown}; allowed: {', '.join(sorted(fields))}")
+    values = dict(policy_kwargs)
+    if "head_hidden" in values:
+        values["head_hidden"] = tuple(int(h) for h in values["head_hidden"])  # YAML gives a list
+    return values
+
+
 # policy.name values that mean the paper's network; "linear" is the Config default ("not set").
 VISUAL_POLICY_NAMES = ("visual", "linear")
 
@@ -74,13 +86,7 @@ def visual_policy_config(policy_name: str, policy_kwargs: Mapping[str, object], 
     if policy_name not in VISUAL_POLICY_NAMES:
         raise ConfigError(f"policy.name={policy_name!r}: algo={algo} uses the paper's network "
                           f"(allowed: visual)")
-    fields = set(VisualPolicyConfig.__dataclass_fields__)
-    unknown = sorted(set(policy_kwargs) - fields)
-    if unknown:
-        raise ConfigError(f"policy.kwargs: unknown {unknown}; allowed: {', '.join(sorted(fields))}")
-    values = dict(policy_kwargs)
-    if "head_hidden" in values:
-        values["head_hidden"] = tuple(int(h) for h in values["head_hidden"])
+    values = _config_fields(policy_kwargs)
     values.update(fixed)
     network = VisualPolicyConfig(**values)
     network.validate()
@@ -257,13 +263,7 @@ def make_visual_policy(
     a whole `VisualPolicyConfig` (the trainers pass that: unpickling it in a spawned worker
     imports this module, which registers the ``visual`` policy name there too).
     """
-    fields = set(VisualPolicyConfig.__dataclass_fields__)
-    unknown = sorted(set(kwargs) - fields)
-    if unknown:
-        raise ConfigError(f"policy.kwargs: unknown {unknown}; allowed: {', '.join(sorted(fields))}")
-    values = dict(kwargs)
-    if "head_hidden" in values:
-        values["head_hidden"] = tuple(int(h) for h in values["head_hidden"])  # YAML gives a list
+    values = _config_fields(kwargs)
     if config is not None:
         config = dataclasses.replace(config, **values)
     else:
