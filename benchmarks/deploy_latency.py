@@ -13,7 +13,9 @@ depend on the weights. Printed, in ms per control step (both cameras and the net
 - exported, torch only: the TorchScript module alone on the raw frames (its own hole filling);
 - TorchScript on hole-free frames: the module when the frames have no holes;
 - training-time path: process_depth + the engine's normaliser + the network (the reference);
-- cv2 in-painting of one raw frame, and process_depth of one frame;
+- in-painting of one raw front frame: ours (`piars.envs.inpaint`, what the pipeline runs) and
+  ``cv2.inpaint`` on the same frame (equal values; the ratio of the two is the speed-up), and
+  process_depth of one frame;
 - a real-time `ControlLoop` at 20 Hz on the replayed frames (overruns, p99).
 The goal is at most 5 ms per step, so the 20 Hz loop keeps its rate with room to spare.
 """
@@ -128,12 +130,28 @@ def main(argv: list[str] | None = None) -> int:
     def inpaint_one(r):
         inpaint_full_size(r.depth_front_m, *policy.ranges["depth_front"])
 
+    import cv2
+
+    cv2.setNumThreads(1)
+    near_m, far_m = policy.ranges["depth_front"]
+    opencv_inputs = []
+    for r in readings:
+        missing = ~((r.depth_front_m >= near_m) & (r.depth_front_m < np.inf))
+        source = np.minimum(r.depth_front_m, far_m).astype(np.float32)
+        source[missing] = 0.0
+        opencv_inputs.append((source, missing.astype(np.uint8)))
+
+    def opencv_inpaint_one(item):
+        cv2.inpaint(item[0], item[1], 1, cv2.INPAINT_NS)
+
     results = [
         ("exported, OpenCV in-paint (deploy path)", timed(policy, readings, args.steps)),
         ("exported, torch only (raw frames)", timed(torch_only, readings, args.steps // 4)),
         ("TorchScript on hole-free frames", timed(clean_step, clean, args.steps)),
         ("training-time path (reference)", timed(reference, readings, args.steps)),
-        ("cv2 NS in-paint, one 640x480 frame", timed(inpaint_one, readings, args.steps)),
+        ("our NS in-paint (clip + fill), one frame", timed(inpaint_one, readings, args.steps)),
+        ("cv2.inpaint NS r=1, one frame (same values)",
+         timed(opencv_inpaint_one, opencv_inputs, args.steps)),
         ("process_depth, one 640x480 frame",
          timed(lambda r: process_depth(r.depth_front_m, front_range), readings, args.steps)),
     ]

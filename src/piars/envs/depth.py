@@ -3,7 +3,8 @@
 One function, :func:`process_depth`, turns any raw depth frame in metres (a simulated render at
 64x48 or a real 640x480 RealSense frame; 0 or NaN marks a missing pixel) into the policy's 24x32
 image: clip to the camera range, fill missing pixels with Navier-Stokes in-painting of radius 1
-(``cv2.INPAINT_NS``), then down-sample to 32x24 with ``cv2.INTER_AREA``.
+(OpenCV's ``cv2.INPAINT_NS``, computed by `piars.envs.inpaint.inpaint_ns`, which gives the same
+values faster), then down-sample to 32x24 with ``cv2.INTER_AREA``.
 
 The simulator adds sensor noise first with :func:`add_sensor_noise` (missing pixels and a
 depth-dependent error), so that the in-painting sees the kind of holes a real sensor makes.
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from piars.envs.inpaint import inpaint_ns_in_place
 from piars.errors import ConfigError
 
 OUTPUT_HEIGHT_PX = 24
@@ -126,7 +128,7 @@ def process_depth(raw_depth_m: np.ndarray, depth_range: DepthRange,
         if missing.all():
             depth.fill(depth_range.far_m)
         else:
-            depth[missing] = 0.0  # cv2.inpaint must not see NaN in the source
+            depth[missing] = 0.0  # the in-painting must not see NaN in the source
             _inpaint_in_place(depth, missing)
             # NS interpolates within the range of its boundary values; the clip is a guard.
             np.clip(depth, depth_range.near_m, depth_range.far_m, out=depth)
@@ -136,9 +138,9 @@ def process_depth(raw_depth_m: np.ndarray, depth_range: DepthRange,
     return depth
 
 
-# cv2.inpaint costs about 9 ms on a whole 640x480 frame even with few holes; the fill of radius 1
-# reads only pixels near the holes, so in-painting the holes' bounding box with a margin gives the
-# same values (tested) at a fraction of the cost when the holes are clustered.
+# In-painting passes over the whole image it is given; the fill of radius 1 reads only pixels near
+# the holes, so in-painting the holes' bounding box with a margin gives the same values (tested)
+# at a fraction of the cost when the holes are clustered.
 _CROP_MARGIN_PX = 4
 
 
@@ -149,5 +151,4 @@ def _inpaint_in_place(depth: np.ndarray, missing: np.ndarray) -> None:
     r0, r1 = max(rows[0] - _CROP_MARGIN_PX, 0), min(rows[-1] + 1 + _CROP_MARGIN_PX, height)
     c0, c1 = max(cols[0] - _CROP_MARGIN_PX, 0), min(cols[-1] + 1 + _CROP_MARGIN_PX, width)
     window = (slice(r0, r1), slice(c0, c1))
-    depth[window] = cv2.inpaint(depth[window], np.ascontiguousarray(missing[window]).view(np.uint8),
-                                INPAINT_RADIUS_PX, cv2.INPAINT_NS)
+    inpaint_ns_in_place(depth[window], missing[window], INPAINT_RADIUS_PX)
