@@ -12,8 +12,10 @@ a table of first and final evaluations is printed.
         --root runs/piars_vs_ars --figures docs/figures
 
 Every evaluation uses the same `--eval-episodes` courses (`eval.fixed_episodes=true`), so a
-curve shows the policy changing, not the terrain being redrawn. Indoor navigation uses the
-paper's k = 30 for PI.
+curve shows the policy changing, not the terrain being redrawn, and the initial policy is
+evaluated before the first iteration (`eval.at_start=true`), so a curve starts at episode 0.
+Indoor navigation uses the paper's k = 30 for PI. `--step-size` and `--noise-std` override the
+presets' (both algorithms alike); `--algos` runs a subset.
 """
 
 from __future__ import annotations
@@ -45,7 +47,12 @@ def run_one(root: Path, task: str, algo: str, seed: int, args: argparse.Namespac
     overrides = [f"seed={seed}", f"env.id=piars/{task}-v0",
                  f"ars.num_directions={args.directions}", f"ars.top_directions={args.top}",
                  f"train.max_episodes={args.episodes}", f"eval.every={args.eval_every}",
-                 f"eval.episodes={args.eval_episodes}", "eval.fixed_episodes=true"]
+                 f"eval.episodes={args.eval_episodes}", "eval.fixed_episodes=true",
+                 "eval.at_start=true"]
+    if args.step_size is not None:
+        overrides.append(f"ars.step_size={args.step_size}")
+    if args.noise_std is not None:
+        overrides.append(f"ars.noise_std={args.noise_std}")
     if algo == "piars" and task in PI_K:
         overrides.append(f"pi.k={PI_K[task]}")
     command = [sys.executable, "-m", "piars.cli", "train", "--preset", PRESETS[algo],
@@ -64,6 +71,8 @@ def summary_rows(run_dirs: list[Path], episodes: int) -> list[str]:
     """Markdown rows: algo, runs, first and final evaluation (mean +- s.e.), per-run finals."""
     rows = []
     for algo in PRESETS:
+        if not any(f"-{PRESETS[algo]}-s" in d.name for d in run_dirs):
+            continue
         firsts, finals = [], []
         for run_dir in run_dirs:
             if f"-{PRESETS[algo]}-s" not in run_dir.name:
@@ -89,6 +98,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--top", type=int, default=2)
     p.add_argument("--eval-every", type=int, default=4)
     p.add_argument("--eval-episodes", type=int, default=5)
+    p.add_argument("--algos", nargs="+", choices=sorted(PRESETS), default=list(PRESETS))
+    p.add_argument("--step-size", type=float, default=None, help="default: the presets' 0.02")
+    p.add_argument("--noise-std", type=float, default=None, help="default: the presets' 0.02")
     p.add_argument("--lanes", type=int, default=os.cpu_count() or 1)
     p.add_argument("--root", type=Path, default=Path("runs/piars_vs_ars"))
     p.add_argument("--figures", type=Path, default=None, help="default: --root")
@@ -99,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # seed-major order, so a comparison stopped early still has every (task, algo) pair
     jobs = [(task, algo, seed) for seed, task, algo
-            in itertools.product(args.seeds, args.tasks, PRESETS)]
+            in itertools.product(args.seeds, args.tasks, args.algos)]
     with ThreadPoolExecutor(max_workers=args.lanes) as pool:
         done = list(pool.map(lambda job: run_one(args.root, *job, args), jobs))
 

@@ -176,6 +176,28 @@ def test_v1_and_v2_differ_only_by_normalisation():
         assert v2.normalizer.count == 8 * 20  # every observation fed to the policy
 
 
+def test_evaluation_at_start_logs_the_initial_policy_and_changes_no_parameter(tmp_path):
+    import csv
+
+    runs = {}
+    for at_start in (True, False):
+        cfg = _small("backend.name=serial", "train.max_iterations=2", "eval.every=1",
+                     f"eval.at_start={str(at_start).lower()}")
+        with ARSTrainer(cfg, tmp_path / f"run-{at_start}") as trainer:
+            initial = trainer.evaluate(0)[0]
+            trainer.train()
+            runs[at_start] = trainer.theta.copy()
+        with open(tmp_path / f"run-{at_start}" / "metrics.csv") as f:
+            rows = list(csv.DictReader(f))
+        if at_start:
+            assert [int(r["iteration"]) for r in rows] == [0, 1, 2]
+            assert float(rows[0]["episodes"]) == 0.0
+            assert float(rows[0]["eval_return_mean"]) == pytest.approx(initial)
+        else:
+            assert [int(r["iteration"]) for r in rows] == [1, 2]
+    np.testing.assert_array_equal(runs[True], runs[False])
+
+
 def test_fixed_evaluation_episodes_replay_the_same_seeds():
     def eval_seeds(trainer, iteration):
         return [s.env_seed for s in trainer.evaluation_specs(iteration)]

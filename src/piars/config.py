@@ -59,6 +59,9 @@ class EvalConfig:
     # True: every evaluation replays the same episode seeds (the same courses), so the steps of
     # a learning curve show the policy changing rather than the terrain being redrawn.
     fixed_episodes: bool = False
+    # True: evaluate the initial policy before the first iteration (a row at iteration 0,
+    # episode 0), so a learning curve starts where the policy started.
+    at_start: bool = False
 
 
 @dataclass

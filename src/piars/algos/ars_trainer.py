@@ -155,6 +155,8 @@ class ARSTrainer(TrainerBase):
                 for k in range(self.cfg.eval.episodes)]
 
     def evaluate(self, iteration: int) -> tuple[float, float, int]:
+        if self.backend is None:
+            self.backend = self.make_backend()
         results = self.backend.run(self._broadcast(), self.evaluation_specs(iteration))
         returns = np.array([r.raw_return for r in results])
         return float(returns.mean()), float(returns.std()), sum(r.steps for r in results)

@@ -107,6 +107,14 @@ class TrainerBase:
             self.reached_target_at = self.episodes
         return time.perf_counter() - start
 
+    def _evaluate_initial_policy(self) -> None:
+        """The row of iteration 0 (``eval.at_start``): the evaluation of the initial policy."""
+        row: dict[str, float] = {"episodes": float(self.episodes),
+                                 "env_steps": float(self.env_steps)}
+        row["eval_s"] = self._evaluate_if_due(0, row)
+        row["wall_s"] = self.wall_s
+        self._log_row(row)
+
     def _title(self) -> str:
         return f"{self.algo} on {self.cfg.env.id} (seed {self.cfg.seed})"
 
@@ -135,6 +143,9 @@ class TrainerBase:
             # a terminated run saves its last complete iteration, like Ctrl-C
             signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
         try:
+            if (not resumed and self.iteration == 0 and self.cfg.eval.at_start
+                    and self.cfg.eval.episodes > 0):
+                self._evaluate_initial_policy()
             while (reason := self._stop_reason()) is None:
                 row = self.step()
                 self._log_row(row)
