@@ -1,10 +1,11 @@
 """Policies the control loop can call: reading -> command.
 
 - `ExportedPolicy`: the file `piars export` writes. By default the robot side in-paints each raw
-  frame with OpenCV first (`piars.experiment.export.inpaint_full_size`, the training code), and
-  the TorchScript module does the rest (clip, area down-sampling, normalisation, networks): the
-  split that reproduces training to 1e-5. ``opencv_inpaint=False`` runs the module alone on the
-  raw frames (no OpenCV on the robot; its torch hole filling differs from NS inside holes).
+  frame first with OpenCV's NS algorithm (`piars.experiment.export.inpaint_full_size`, the
+  training code, which computes it with `piars.envs.inpaint`), and the TorchScript module does
+  the rest (clip, area down-sampling, normalisation, networks): the split that reproduces
+  training to 1e-5. ``opencv_inpaint=False`` runs the module alone on the raw frames (no numpy
+  or numba on the robot; its torch hole filling differs from NS inside holes).
 - `TrainingTimePolicy`: the run folder's policy exactly as the training rollouts ran it
   (process_depth on each frame, the engine's normaliser, the network), the reference.
 
