@@ -58,6 +58,8 @@ class SACTrainer(TrainerBase):
 
     algo = "sac"
     use_pi = False
+    curve_labels = ("training episodes, stochastic policy (mean +- std)",
+                    "deterministic policy (evaluation)")
 
     def __init__(self, config: Config, run_dir: Path | str | None = None,
                  backend: object | None = None) -> None:

@@ -23,6 +23,7 @@ from piars.experiment.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
+from piars.experiment.plots import ARS_CURVE_LABELS
 from piars.runtime.noise import STREAM_EVAL, derive_seed
 
 
@@ -49,6 +50,8 @@ class TrainerBase:
     """
 
     algo: str
+    # the learning curve's legend: training-episode returns, evaluations
+    curve_labels: tuple[str, str] = ARS_CURVE_LABELS
     cfg: Config
     run_dir: Path | None
     logger: Any
@@ -123,7 +126,7 @@ class TrainerBase:
 
         self.save_checkpoint()
         plot_learning_curve(self.run_dir / "metrics.csv", self.run_dir / "learning_curve.png",
-                            self._title())
+                            self._title(), self.curve_labels)
 
     def train(self, resumed: bool = False) -> TrainSummary:
         """Iterate until a budget in ``train`` is spent; writes the run folder if there is one."""

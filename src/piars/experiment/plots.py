@@ -8,9 +8,15 @@ from pathlib import Path
 
 from piars.experiment.logger import read_metrics
 
+ARS_CURVE_LABELS = ("perturbed policies (mean +- std)", "unperturbed policy (evaluation)")
 
-def plot_learning_curve(metrics_csv: Path, out_png: Path, title: str | None = None) -> bool:
-    """Returns against training episodes; False when there is nothing to plot yet."""
+
+def plot_learning_curve(metrics_csv: Path, out_png: Path, title: str | None = None,
+                        labels: tuple[str, str] = ARS_CURVE_LABELS) -> bool:
+    """Returns against training episodes; False when there is nothing to plot yet.
+
+    ``labels``: the legend of the training-episode returns and of the evaluations.
+    """
     rows = read_metrics(metrics_csv)
     if not rows:
         return False
@@ -23,14 +29,14 @@ def plot_learning_curve(metrics_csv: Path, out_png: Path, title: str | None = No
     fig, ax = plt.subplots(figsize=(7, 4.2), dpi=110)
     mean = [r.get("return_mean", math.nan) for r in rows]
     std = [r.get("return_std", math.nan) for r in rows]
-    ax.plot(episodes, mean, color="tab:blue", lw=1.2, label="perturbed policies (mean)")
+    ax.plot(episodes, mean, color="tab:blue", lw=1.2, label=labels[0])
     ax.fill_between(episodes, [m - s for m, s in zip(mean, std, strict=True)],
                     [m + s for m, s in zip(mean, std, strict=True)], color="tab:blue", alpha=0.15)
     evals = [(e, r["eval_return_mean"]) for e, r in zip(episodes, rows, strict=True)
              if math.isfinite(r.get("eval_return_mean", math.nan))]
     if evals:
         ax.plot([e for e, _ in evals], [v for _, v in evals], "o-", color="tab:red", ms=3,
-                lw=1.5, label="unperturbed policy (evaluation)")
+                lw=1.5, label=labels[1])
     ax.set_xlabel("training episodes")
     ax.set_ylabel("return")
     if title:
