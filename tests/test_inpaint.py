@@ -102,3 +102,12 @@ def test_in_place_on_a_window_view_equals_the_copying_form():
         view = frame.copy()
         view.flags.writeable = False
         inpaint_ns_in_place(view, missing)
+
+
+def test_warm_up_compiles_the_window_and_the_whole_frame_variants():
+    from piars.envs.depth import warm_up_inpainting
+    from piars.envs.inpaint import _inpaint_ns_padded
+
+    warm_up_inpainting()
+    layouts = {signature[0].layout for signature in _inpaint_ns_padded.signatures}
+    assert {"C", "A"} <= layouts

@@ -63,6 +63,10 @@ class ExportedPolicy:
                               "ranges (re-export it)") from None
         self.frame_stack = int(cams["depth_front"].get("frame_stack", 1))
         self.opencv_inpaint = bool(opencv_inpaint)
+        if self.opencv_inpaint:
+            from piars.envs.depth import warm_up_inpainting
+
+            warm_up_inpainting()  # not inside the first control step
         self.policy_dt_s = float(self.metadata.get("policy_dt_s", 0.05))
         self._stacks = _FrameStacks(self.frame_stack)
 
@@ -98,8 +102,9 @@ class TrainingTimePolicy:
     """Callable(reading) -> command with the training code path (the reference)."""
 
     def __init__(self, trained: Any) -> None:
-        from piars.envs.depth import DepthRange
+        from piars.envs.depth import DepthRange, warm_up_inpainting
 
+        warm_up_inpainting()
         self.trained = trained
         cams = trained.camera_configs
         self.ranges = {k: DepthRange(c.near_m, c.far_m) for k, c in cams.items()}

@@ -152,3 +152,21 @@ def _inpaint_in_place(depth: np.ndarray, missing: np.ndarray) -> None:
     c0, c1 = max(cols[0] - _CROP_MARGIN_PX, 0), min(cols[-1] + 1 + _CROP_MARGIN_PX, width)
     window = (slice(r0, r1), slice(c0, c1))
     inpaint_ns_in_place(depth[window], missing[window], INPAINT_RADIUS_PX)
+
+
+def warm_up_inpainting() -> None:
+    """Compile (or load from numba's cache) the in-painting kernels before a real-time loop.
+
+    The first in-painting in a process otherwise pays numba's compilation (seconds, or about a
+    tenth of a second from the cache) inside the first control step. A window smaller than the
+    frame and the whole frame are two compiled variants (a strided view and a contiguous array).
+    """
+    frame = np.full((16, 16), 1.0, dtype=np.float32)
+    window_holes = frame.copy()
+    window_holes[8, 8] = 0.0  # a hole in the middle: the in-painting runs on a strided window
+    corner_holes = frame.copy()
+    corner_holes[0, 0] = corner_holes[-1, -1] = 0.0  # the window is the whole frame
+    near_far = DepthRange(0.1, 2.0)
+    for raw in (window_holes, corner_holes):
+        process_depth(raw, near_far, output_shape=raw.shape)
+
