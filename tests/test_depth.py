@@ -131,3 +131,49 @@ def test_inpainting_the_holes_bounding_box_equals_the_whole_frame():
     cropped = depth.copy()
     _inpaint_in_place(cropped, missing)
     np.testing.assert_array_equal(cropped, whole)
+
+
+def _opencv_pipeline(raw, depth_range, output_shape):
+    """The pipeline written with numpy and cv2.inpaint: the reference for process_depth."""
+    import cv2
+
+    depth = np.array(raw, dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        missing = ~((depth >= depth_range.near_m) & (depth < np.inf))
+    np.minimum(depth, depth_range.far_m, out=depth)
+    if missing.any():
+        if missing.all():
+            depth.fill(depth_range.far_m)
+        else:
+            depth[missing] = 0.0
+            depth = cv2.inpaint(depth, missing.astype(np.uint8), 1, cv2.INPAINT_NS)
+            np.clip(depth, depth_range.near_m, depth_range.far_m, out=depth)
+    if depth.shape != output_shape:
+        depth = cv2.resize(depth, (output_shape[1], output_shape[0]),
+                           interpolation=cv2.INTER_AREA)
+    return depth
+
+
+@pytest.mark.parametrize("shape", [(48, 64), (480, 640)])
+def test_process_depth_equals_the_numpy_and_opencv_pipeline(shape):
+    from piars.envs.depth import DepthNoiseParams, add_sensor_noise
+
+    rng = np.random.default_rng(shape[0])
+    y, x = np.mgrid[0:shape[0], 0:shape[1]]
+    clean = (0.5 + 3.0 * y[::-1] / shape[0] + 0.2 * np.sin(x / 9.0)).astype(np.float32)
+    noisy = add_sensor_noise(clean, rng, DepthNoiseParams(), RANGE)
+    odd = rng.random(shape)
+    noisy[odd < 0.003] = np.nan
+    noisy[(odd >= 0.003) & (odd < 0.005)] = np.inf
+    noisy[(odd >= 0.005) & (odd < 0.006)] = -np.inf
+    noisy[(odd >= 0.006) & (odd < 0.008)] = -0.5
+    noisy[(odd >= 0.008) & (odd < 0.010)] = np.float32(RANGE.near_m)  # exactly at the limit
+    noisy[(odd >= 0.010) & (odd < 0.012)] = np.nextafter(np.float32(RANGE.near_m), np.float32(0))
+    noisy[(odd >= 0.012) & (odd < 0.014)] = np.float32(RANGE.far_m)
+    for raw in (noisy, noisy.astype(np.float64), np.where(np.isfinite(noisy), clean, clean)):
+        for output_shape in ((24, 32), shape):
+            np.testing.assert_array_equal(process_depth(raw, RANGE, output_shape),
+                                          _opencv_pipeline(raw, RANGE, output_shape))
+    all_missing = np.zeros(shape, np.float32)
+    np.testing.assert_array_equal(process_depth(all_missing, RANGE),
+                                  _opencv_pipeline(all_missing, RANGE, (24, 32)))

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import cv2
+import numba
 import numpy as np
 
 from piars.envs.inpaint import inpaint_ns_in_place
@@ -119,19 +120,18 @@ def process_depth(raw_depth_m: np.ndarray, depth_range: DepthRange,
         raise ConfigError(
             f"process_depth: raw_depth_m must be 2-d (H, W) with H >= {output_shape[0]} and "
             f"W >= {output_shape[1]}, got shape {depth.shape}")
-    depth = np.array(depth, dtype=np.float32, copy=True)
-    with np.errstate(invalid="ignore"):
-        # NaN fails both comparisons; inf is no measurement either.
-        missing = ~((depth >= depth_range.near_m) & (depth < np.inf))
-    np.minimum(depth, depth_range.far_m, out=depth)
-    if missing.any():
-        if missing.all():
-            depth.fill(depth_range.far_m)
-        else:
-            depth[missing] = 0.0  # the in-painting must not see NaN in the source
-            _inpaint_in_place(depth, missing)
-            # NS interpolates within the range of its boundary values; the clip is a guard.
-            np.clip(depth, depth_range.near_m, depth_range.far_m, out=depth)
+    depth = np.array(depth, dtype=np.float32, order="C", copy=True)
+    missing = np.empty(depth.shape, dtype=np.bool_)
+    holes, r0, r1, c0, c1 = _mark_missing_and_clip(
+        depth, np.float32(depth_range.near_m), np.float32(depth_range.far_m), missing)
+    if holes == depth.size:
+        depth.fill(depth_range.far_m)
+    elif holes:
+        window = _crop_window(depth.shape, r0, r1, c0, c1)
+        inpaint_ns_in_place(depth[window], missing[window], INPAINT_RADIUS_PX)
+        # NS interpolates within the range of its boundary values; the clip is a guard. Outside
+        # the window every pixel is a known one, already within the range.
+        np.clip(depth[window], depth_range.near_m, depth_range.far_m, out=depth[window])
     if depth.shape != output_shape:
         depth = cv2.resize(depth, (output_shape[1], output_shape[0]),
                            interpolation=cv2.INTER_AREA)
@@ -144,13 +144,47 @@ def process_depth(raw_depth_m: np.ndarray, depth_range: DepthRange,
 _CROP_MARGIN_PX = 4
 
 
+@numba.njit(cache=True, nogil=True)
+def _mark_missing_and_clip(depth: np.ndarray, near_m: np.float32, far_m: np.float32,
+                           missing: np.ndarray) -> tuple[int, int, int, int, int]:
+    """One pass: mark missing pixels (NaN, +-inf, below ``near_m``) and set them to 0, clip
+    the rest to ``far_m``. Returns the count and the bounding box (rows r0:r1, cols c0:c1).
+
+    Float32 comparisons with float32 limits, as numpy's with Python-float limits.
+    """
+    height, width = depth.shape
+    holes = 0
+    r0, r1, c0, c1 = height, 0, width, 0
+    for y in range(height):
+        for x in range(width):
+            value = depth[y, x]
+            if value >= near_m and value < np.inf:
+                missing[y, x] = False
+                if value > far_m:
+                    depth[y, x] = far_m
+            else:
+                missing[y, x] = True
+                depth[y, x] = 0.0  # the in-painting must not see NaN in the source
+                holes += 1
+                r0 = min(r0, y)
+                r1 = max(r1, y + 1)
+                c0 = min(c0, x)
+                c1 = max(c1, x + 1)
+    return holes, r0, r1, c0, c1
+
+
+def _crop_window(shape: tuple[int, ...], r0: int, r1: int, c0: int, c1: int
+                 ) -> tuple[slice, slice]:
+    height, width = shape
+    return (slice(max(r0 - _CROP_MARGIN_PX, 0), min(r1 + _CROP_MARGIN_PX, height)),
+            slice(max(c0 - _CROP_MARGIN_PX, 0), min(c1 + _CROP_MARGIN_PX, width)))
+
+
 def _inpaint_in_place(depth: np.ndarray, missing: np.ndarray) -> None:
+    """In-paint ``depth`` where ``missing`` (not all, not none), on the holes' bounding box."""
     rows = np.flatnonzero(missing.any(axis=1))
     cols = np.flatnonzero(missing.any(axis=0))
-    height, width = depth.shape
-    r0, r1 = max(rows[0] - _CROP_MARGIN_PX, 0), min(rows[-1] + 1 + _CROP_MARGIN_PX, height)
-    c0, c1 = max(cols[0] - _CROP_MARGIN_PX, 0), min(cols[-1] + 1 + _CROP_MARGIN_PX, width)
-    window = (slice(r0, r1), slice(c0, c1))
+    window = _crop_window(depth.shape, rows[0], rows[-1] + 1, cols[0], cols[-1] + 1)
     inpaint_ns_in_place(depth[window], missing[window], INPAINT_RADIUS_PX)
 
 
