@@ -13,9 +13,9 @@ depend on the weights. Printed, in ms per control step (both cameras and the net
 - exported, torch only: the TorchScript module alone on the raw frames (its own hole filling);
 - TorchScript on hole-free frames: the module when the frames have no holes;
 - training-time path: process_depth + the engine's normaliser + the network (the reference);
-- in-painting of one raw front frame: ours (`piars.envs.inpaint`, what the pipeline runs) and
-  ``cv2.inpaint`` on the same frame (equal values; the ratio of the two is the speed-up), and
-  process_depth of one frame;
+- in-painting of one raw front frame and of one rear frame: ours (`piars.envs.inpaint`, what
+  the pipeline runs), and ``cv2.inpaint`` on the same front frame (equal values; the ratio of
+  the two is the speed-up), and process_depth of one frame;
 - a real-time `ControlLoop` at 20 Hz on the replayed frames (overruns, p99).
 The goal is at most 5 ms per step, so the 20 Hz loop keeps its rate with room to spare.
 """
@@ -114,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         ControlLoop(robot, reference, realtime=False, on_step=recorder).run(max_steps=args.frames)
     readings = recorder.readings
     holes = np.mean([(r.depth_front_m == 0).mean() for r in readings])
+    holes_rear = np.mean([(r.depth_rear_m == 0).mean() for r in readings])
 
     policy = ExportedPolicy(exported)
     torch_only = ExportedPolicy(exported, opencv_inpaint=False)
@@ -129,6 +130,9 @@ def main(argv: list[str] | None = None) -> int:
 
     def inpaint_one(r):
         inpaint_full_size(r.depth_front_m, *policy.ranges["depth_front"])
+
+    def inpaint_rear(r):
+        inpaint_full_size(r.depth_rear_m, *policy.ranges["depth_rear"])
 
     import cv2
 
@@ -149,15 +153,16 @@ def main(argv: list[str] | None = None) -> int:
         ("exported, torch only (raw frames)", timed(torch_only, readings, args.steps // 4)),
         ("TorchScript on hole-free frames", timed(clean_step, clean, args.steps)),
         ("training-time path (reference)", timed(reference, readings, args.steps)),
-        ("our NS in-paint (clip + fill), one frame", timed(inpaint_one, readings, args.steps)),
+        ("our NS in-paint (clip + fill), front frame", timed(inpaint_one, readings, args.steps)),
+        ("our NS in-paint (clip + fill), rear frame", timed(inpaint_rear, readings, args.steps)),
         ("cv2.inpaint NS r=1, one frame (same values)",
          timed(opencv_inpaint_one, opencv_inputs, args.steps)),
         ("process_depth, one 640x480 frame",
          timed(lambda r: process_depth(r.depth_front_m, front_range), readings, args.steps)),
     ]
     print(f"torch {torch.__version__}, 1 thread; frames {readings[0].depth_front_m.shape}, "
-          f"{holes:.1%} of front pixels missing; load average {os.getloadavg()[0]:.1f} on "
-          f"{os.cpu_count()} cores")
+          f"{holes:.1%} of front and {holes_rear:.1%} of rear pixels missing; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'ms per step':<40}{'mean':>8}{'p50':>8}{'p99':>8}{'max':>8}")
     for name, ms in results:
         print(row(name, ms))
