@@ -118,19 +118,13 @@ def test_missing_pixels_random_edges_and_far():
 
 
 def test_inpainting_the_holes_bounding_box_equals_the_whole_frame():
-    import cv2
-
-    from piars.envs.depth import _inpaint_in_place
-
+    """Clustered holes: process_depth in-paints only their box, cv2 the whole frame."""
     y, x = np.mgrid[0:480, 0:640]
     depth = (0.5 + 2.0 * x / 640 + 0.3 * np.sin(y / 20.0)).astype(np.float32)
     depth[100:180, 300:380] = 0.0
     depth[300:304, 500:560] = 0.0
-    missing = depth == 0.0
-    whole = cv2.inpaint(depth, missing.astype(np.uint8), 1, cv2.INPAINT_NS)
-    cropped = depth.copy()
-    _inpaint_in_place(cropped, missing)
-    np.testing.assert_array_equal(cropped, whole)
+    np.testing.assert_array_equal(process_depth(depth, RANGE, depth.shape),
+                                  _opencv_pipeline(depth, RANGE, depth.shape))
 
 
 def _opencv_pipeline(raw, depth_range, output_shape):

@@ -180,14 +180,6 @@ def _crop_window(shape: tuple[int, ...], r0: int, r1: int, c0: int, c1: int
             slice(max(c0 - _CROP_MARGIN_PX, 0), min(c1 + _CROP_MARGIN_PX, width)))
 
 
-def _inpaint_in_place(depth: np.ndarray, missing: np.ndarray) -> None:
-    """In-paint ``depth`` where ``missing`` (not all, not none), on the holes' bounding box."""
-    rows = np.flatnonzero(missing.any(axis=1))
-    cols = np.flatnonzero(missing.any(axis=0))
-    window = _crop_window(depth.shape, rows[0], rows[-1] + 1, cols[0], cols[-1] + 1)
-    inpaint_ns_in_place(depth[window], missing[window], INPAINT_RADIUS_PX)
-
-
 def warm_up_inpainting() -> None:
     """Compile (or load from numba's cache) the in-painting kernels before a real-time loop.
 
