@@ -104,10 +104,54 @@ def test_in_place_on_a_window_view_equals_the_copying_form():
         inpaint_ns_in_place(view, missing)
 
 
-def test_warm_up_compiles_the_window_and_the_whole_frame_variants():
-    from piars.envs.depth import warm_up_inpainting
-    from piars.envs.inpaint import _inpaint_ns_padded
+def test_warm_up_compiles_the_pipeline_kernel():
+    from piars.envs.depth import _mark_missing_and_clip, warm_up_inpainting
+    from piars.envs.inpaint import inpaint_holes
 
     warm_up_inpainting()
-    layouts = {signature[0].layout for signature in _inpaint_ns_padded.signatures}
-    assert {"C", "A"} <= layouts
+    assert _mark_missing_and_clip.signatures and inpaint_holes.signatures
+
+
+def test_lists_holes_in_raster_order_for_any_width():
+    from piars.envs.inpaint import list_holes, workspace_for
+
+    rng = np.random.default_rng(11)
+    for shape in [(1, 1), (3, 5), (7, 13), (48, 64)]:  # sizes with and without a partial word
+        work = workspace_for(shape)
+        missing = rng.random(shape) < 0.3
+        work.missing_image[...] = missing
+        holes = list_holes(work.missing, shape[1], work.hole_y, work.hole_x)
+        rows, cols = np.nonzero(missing)
+        assert holes == rows.size
+        np.testing.assert_array_equal(work.hole_y[:holes], rows)
+        np.testing.assert_array_equal(work.hole_x[:holes], cols)
+
+
+def test_leaves_its_workspace_as_it_found_it():
+    """The scratch arrays are reused across frames: a fill must restore every entry it used."""
+    from piars.envs.inpaint import InpaintWorkspace, workspace_for
+
+    rng = np.random.default_rng(12)
+    shape = (40, 50)
+    fresh = InpaintWorkspace(shape)
+    work = workspace_for(shape)
+    for fraction in (0.02, 0.5, 0.97):
+        image = _image("rough", shape, rng)
+        missing = rng.random(shape) < fraction
+        first = inpaint_ns(image, missing)
+        np.testing.assert_array_equal(work.flags, fresh.flags)
+        np.testing.assert_array_equal(work.t, fresh.t)
+        np.testing.assert_array_equal(inpaint_ns(image, missing), first)
+
+
+def test_threads_get_their_own_workspace():
+    import threading
+
+    from piars.envs.inpaint import workspace_for
+
+    mine = workspace_for((8, 8))
+    theirs = []
+    thread = threading.Thread(target=lambda: theirs.append(workspace_for((8, 8))))
+    thread.start()
+    thread.join()
+    assert workspace_for((8, 8)) is mine and theirs[0] is not mine

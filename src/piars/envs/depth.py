@@ -18,7 +18,7 @@ import cv2
 import numba
 import numpy as np
 
-from piars.envs.inpaint import inpaint_ns_in_place
+from piars.envs.inpaint import inpaint_holes, list_holes, workspace_for
 from piars.errors import ConfigError
 
 OUTPUT_HEIGHT_PX = 24
@@ -121,78 +121,58 @@ def process_depth(raw_depth_m: np.ndarray, depth_range: DepthRange,
             f"process_depth: raw_depth_m must be 2-d (H, W) with H >= {output_shape[0]} and "
             f"W >= {output_shape[1]}, got shape {depth.shape}")
     depth = np.array(depth, dtype=np.float32, order="C", copy=True)
-    missing = np.empty(depth.shape, dtype=np.bool_)
-    holes, r0, r1, c0, c1 = _mark_missing_and_clip(
-        depth, np.float32(depth_range.near_m), np.float32(depth_range.far_m), missing)
-    if holes == depth.size:
-        depth.fill(depth_range.far_m)
+    near_m, far_m = np.float32(depth_range.near_m), np.float32(depth_range.far_m)
+    work = workspace_for(depth.shape)
+    _mark_missing_and_clip(depth, near_m, far_m, work.missing_image)
+    holes = list_holes(work.missing, depth.shape[1], work.hole_y, work.hole_x)
+    if holes == depth.size:  # nothing to in-paint from (the sky, a covered lens)
+        depth.fill(far_m)
     elif holes:
-        window = _crop_window(depth.shape, r0, r1, c0, c1)
-        inpaint_ns_in_place(depth[window], missing[window], INPAINT_RADIUS_PX)
-        # NS interpolates within the range of its boundary values; the clip is a guard. Outside
-        # the window every pixel is a known one, already within the range.
-        np.clip(depth[window], depth_range.near_m, depth_range.far_m, out=depth[window])
+        # (separate compiled calls: numba's cache would not see a change to a kernel of
+        # piars.envs.inpaint compiled into a function of this module)
+        inpaint_holes(depth, work.hole_y, work.hole_x, holes, INPAINT_RADIUS_PX, work.flags,
+                      work.t)
+        _clip_holes(depth, work.hole_y, work.hole_x, holes, near_m, far_m)
     if depth.shape != output_shape:
         depth = cv2.resize(depth, (output_shape[1], output_shape[0]),
                            interpolation=cv2.INTER_AREA)
     return depth
 
 
-# In-painting passes over the whole image it is given; the fill of radius 1 reads only pixels near
-# the holes, so in-painting the holes' bounding box with a margin gives the same values (tested)
-# at a fraction of the cost when the holes are clustered.
-_CROP_MARGIN_PX = 4
+@numba.njit(cache=True, nogil=True)
+def _mark_missing_and_clip(depth: np.ndarray, near_m: np.float32, far_m: np.float32,
+                           missing: np.ndarray) -> None:
+    """One pass: mark the missing pixels (NaN, +-inf, below ``near_m``) in ``missing`` and set
+    them to 0 (the in-painting must not see NaN), clip the rest to ``far_m``.
+
+    Written without a branch on the pixel, so that it compiles to vector instructions. Float32
+    comparisons with float32 limits, as numpy's with Python-float limits.
+    """
+    flat = depth.ravel()
+    flat_missing = missing.ravel()
+    zero = np.float32(0.0)
+    for pixel in range(flat.size):
+        value = flat[pixel]
+        valid = (value >= near_m) & (value < np.inf)
+        flat_missing[pixel] = not valid
+        flat[pixel] = min(value, far_m) if valid else zero
 
 
 @numba.njit(cache=True, nogil=True)
-def _mark_missing_and_clip(depth: np.ndarray, near_m: np.float32, far_m: np.float32,
-                           missing: np.ndarray) -> tuple[int, int, int, int, int]:
-    """One pass: mark missing pixels (NaN, +-inf, below ``near_m``) and set them to 0, clip
-    the rest to ``far_m``. Returns the count and the bounding box (rows r0:r1, cols c0:c1).
-
-    Float32 comparisons with float32 limits, as numpy's with Python-float limits.
-    """
-    height, width = depth.shape
-    holes = 0
-    r0, r1, c0, c1 = height, 0, width, 0
-    for y in range(height):
-        for x in range(width):
-            value = depth[y, x]
-            if value >= near_m and value < np.inf:
-                missing[y, x] = False
-                if value > far_m:
-                    depth[y, x] = far_m
-            else:
-                missing[y, x] = True
-                depth[y, x] = 0.0  # the in-painting must not see NaN in the source
-                holes += 1
-                r0 = min(r0, y)
-                r1 = max(r1, y + 1)
-                c0 = min(c0, x)
-                c1 = max(c1, x + 1)
-    return holes, r0, r1, c0, c1
-
-
-def _crop_window(shape: tuple[int, ...], r0: int, r1: int, c0: int, c1: int
-                 ) -> tuple[slice, slice]:
-    height, width = shape
-    return (slice(max(r0 - _CROP_MARGIN_PX, 0), min(r1 + _CROP_MARGIN_PX, height)),
-            slice(max(c0 - _CROP_MARGIN_PX, 0), min(c1 + _CROP_MARGIN_PX, width)))
+def _clip_holes(depth: np.ndarray, hole_y: np.ndarray, hole_x: np.ndarray, holes: int,
+                near_m: np.float32, far_m: np.float32) -> None:
+    # NS interpolates within the range of its boundary values; the clip is a guard
+    for h in range(holes):
+        y, x = hole_y[h], hole_x[h]
+        depth[y, x] = min(max(depth[y, x], near_m), far_m)
 
 
 def warm_up_inpainting() -> None:
     """Compile (or load from numba's cache) the in-painting kernels before a real-time loop.
 
     The first in-painting in a process otherwise pays numba's compilation (seconds, or about a
-    tenth of a second from the cache) inside the first control step. A window smaller than the
-    frame and the whole frame are two compiled variants (a strided view and a contiguous array).
+    tenth of a second from the cache) inside the first control step.
     """
     frame = np.full((16, 16), 1.0, dtype=np.float32)
-    window_holes = frame.copy()
-    window_holes[8, 8] = 0.0  # a hole in the middle: the in-painting runs on a strided window
-    corner_holes = frame.copy()
-    corner_holes[0, 0] = corner_holes[-1, -1] = 0.0  # the window is the whole frame
-    near_far = DepthRange(0.1, 2.0)
-    for raw in (window_holes, corner_holes):
-        process_depth(raw, near_far, output_shape=raw.shape)
-
+    frame[8, 8] = frame[0, 0] = 0.0
+    process_depth(frame, DepthRange(0.1, 2.0), output_shape=frame.shape)

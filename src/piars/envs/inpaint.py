@@ -22,11 +22,19 @@ What OpenCV does, and so what this does, on a float32 image with a hole mask:
 - On the image's outermost rows and columns OpenCV's differences read shifted indices; kept.
 
 All sums and products are in float32 in OpenCV's order; T and the final division in float64.
+
+How this is faster with the same numbers: the work is proportional to the holes, not the image
+(`inpaint_holes` takes the list of holes and reuses a workspace instead of scanning, padding
+and clearing whole images; the band's first fills come from a merge, see there); the gradient
+and the alignment floor select between precomputed cases instead of branching on which
+neighbours are holes and on the noise (mispredicted branches were most of the cost); the queue
+is a binary heap of packed int64 keys.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 
 import numba
 import numpy as np
@@ -41,7 +49,7 @@ _WEIGHT_EPSILON = _F32(1.0e-6)
 _SUM_START = _F32(1.0e-20)  # the weight sum starts here, so a pixel with no neighbour gives 0
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _arrival_time(i1: int, j1: int, i2: int, j2: int, flags: np.ndarray, t: np.ndarray
                   ) -> np.float32:
     """Fast-marching update from two orthogonal neighbours (float64 inside, as OpenCV)."""
@@ -63,85 +71,91 @@ def _arrival_time(i1: int, j1: int, i2: int, j2: int, flags: np.ndarray, t: np.n
     return np.float32(solution)
 
 
-@numba.njit(cache=True, nogil=True)
-def _before(t_a: np.float32, order_a: int, t_b: np.float32, order_b: int) -> bool:
-    return t_a < t_b or (t_a == t_b and order_a < order_b)
+# The queue's entries are packed into one int64: the float32 arrival time's bits (times are
+# positive, and positive floats order as their bit patterns do) above the push count, so one
+# integer comparison gives OpenCV's order (earliest time first, then first pushed).
+_ORDER_BITS = 32
+_ORDER_MASK = (1 << _ORDER_BITS) - 1
 
 
-@numba.njit(cache=True, nogil=True)
-def _push(heap_t: np.ndarray, heap_order: np.ndarray, size: int, t_new: np.float32,
-          order_new: int) -> int:
-    """Binary-heap insert, ordered by (T, push count): OpenCV's queue order. Returns the size."""
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _push(heap: np.ndarray, size: int, entry: np.int64) -> int:
+    """Binary-heap insert; returns the new size."""
     position = size
     while position > 0:
         parent = (position - 1) >> 1
-        if not _before(t_new, order_new, heap_t[parent], heap_order[parent]):
+        if heap[parent] <= entry:
             break
-        heap_t[position] = heap_t[parent]
-        heap_order[position] = heap_order[parent]
+        heap[position] = heap[parent]
         position = parent
-    heap_t[position] = t_new
-    heap_order[position] = order_new
+    heap[position] = entry
     return size + 1
 
 
-@numba.njit(cache=True, nogil=True)
-def _pop(heap_t: np.ndarray, heap_order: np.ndarray, size: int) -> int:
-    """Removes the root (read heap_order[0] first); returns the new size."""
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pop(heap: np.ndarray, size: int) -> int:
+    """Removes the root (read heap[0] first); returns the new size.
+
+    Floyd's order: the gap left by the root goes down to a leaf by the smaller child (a
+    selection, no unpredictable branch), then the last entry rises from there (new entries are
+    late, so it rarely rises far).
+    """
     size -= 1
-    t_last = heap_t[size]
-    order_last = heap_order[size]
+    last = heap[size]
     position = 0
-    while True:
-        child = 2 * position + 1
-        if child >= size:
-            break
-        if child + 1 < size and _before(heap_t[child + 1], heap_order[child + 1],
-                                        heap_t[child], heap_order[child]):
-            child += 1
-        if not _before(heap_t[child], heap_order[child], t_last, order_last):
-            break
-        heap_t[position] = heap_t[child]
-        heap_order[position] = heap_order[child]
+    child = 1
+    while child < size:
+        right = child + 1
+        if right < size and heap[right] < heap[child]:
+            child = right
+        heap[position] = heap[child]
         position = child
-    heap_t[position] = t_last
-    heap_order[position] = order_last
+        child = 2 * position + 1
+    while position > 0:
+        parent = (position - 1) >> 1
+        if heap[parent] <= last:
+            break
+        heap[position] = heap[parent]
+        position = parent
+    heap[position] = last
     return size
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _touches_hole(flags: np.ndarray, i: int, j: int) -> bool:
     return (flags[i - 1, j] == _INSIDE or flags[i + 1, j] == _INSIDE
             or flags[i, j - 1] == _INSIDE or flags[i, j + 1] == _INSIDE)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _gradient(out: np.ndarray, flags: np.ndarray, k: int, l: int, km: int, kp: int, lm: int,
               lp: int) -> tuple[np.float32, np.float32]:
     """Absolute differences at known pixel (k, l) (padded coordinates): (down, across)."""
     two = np.float32(2.0)
-    if flags[k + 1, l] != _INSIDE:
-        if flags[k - 1, l] != _INSIDE:
-            down = (abs(out[kp + 1, lm] - out[kp, lm]) + abs(out[kp, lm] - out[km - 1, lm]))
-        else:
-            down = abs(out[kp + 1, lm] - out[kp, lm]) * two
-    elif flags[k - 1, l] != _INSIDE:
-        down = abs(out[kp, lm] - out[km - 1, lm]) * two
-    else:
-        down = np.float32(0.0)
-    if flags[k, l + 1] != _INSIDE:
-        if flags[k, l - 1] != _INSIDE:
-            across = (abs(out[km, lp + 1] - out[km, lm]) + abs(out[km, lm] - out[km, lm - 1]))
-        else:
-            across = abs(out[km, lp + 1] - out[km, lm]) * two
-    elif flags[k, l - 1] != _INSIDE:
-        across = abs(out[km, lm] - out[km, lm - 1]) * two
-    else:
-        across = np.float32(0.0)
+    # every case computed, one selected: which neighbours are holes varies from pixel to pixel,
+    # so branches would be mispredicted (all reads are inside the image: the indices are
+    # shifted inwards on its outer rows and columns)
+    below = flags[k + 1, l] != _INSIDE
+    above = flags[k - 1, l] != _INSIDE
+    down_1 = abs(out[kp + 1, lm] - out[kp, lm])
+    down_2 = abs(out[kp, lm] - out[km - 1, lm])
+    down_both = down_1 + down_2
+    down_1 = down_1 * two
+    down_2 = down_2 * two
+    down = (down_both if above else down_1) if below else (down_2 if above else np.float32(0.0))
+    right = flags[k, l + 1] != _INSIDE
+    left = flags[k, l - 1] != _INSIDE
+    across_1 = abs(out[km, lp + 1] - out[km, lm])
+    across_2 = abs(out[km, lm] - out[km, lm - 1])
+    across_both = across_1 + across_2
+    across_1 = across_1 * two
+    across_2 = across_2 * two
+    across = ((across_both if left else across_1) if right
+              else (across_2 if left else np.float32(0.0)))
     return down, across
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _weight(out: np.ndarray, flags: np.ndarray, i: int, j: int, k: int, l: int
             ) -> np.float32:
     """The weight of known pixel (k, l) in the fill of hole (i, j) (padded coordinates)."""
@@ -159,14 +173,14 @@ def _weight(out: np.ndarray, flags: np.ndarray, i: int, j: int, k: int, l: int
     gx = -down
     gy = across
     dot = rx * gx + ry * gy
-    if abs(np.float64(dot)) <= _ALIGNMENT_FLOOR:
-        alignment = _WEIGHT_EPSILON
-    else:
-        alignment = abs(dot / np.sqrt(r_sq * (gx * gx + gy * gy)))
+    # both branches computed and one selected: the test depends on the noise in the depth, so
+    # a branch would be mispredicted about half the time (0/0 gives NaN, never selected)
+    aligned = abs(dot / np.sqrt(r_sq * (gx * gx + gy * gy)))
+    alignment = _WEIGHT_EPSILON if abs(np.float64(dot)) <= _ALIGNMENT_FLOOR else aligned
     return distance_weight * alignment
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _fill_value(out: np.ndarray, flags: np.ndarray, i: int, j: int, radius: int) -> np.float32:
     """The NS value of hole (i, j) (padded coordinates) from the known pixels around it."""
     rows, cols = flags.shape
@@ -201,61 +215,106 @@ def _fill_value(out: np.ndarray, flags: np.ndarray, i: int, j: int, radius: int)
     return np.float32(np.float64(weighted) / np.float64(total))
 
 
-@numba.njit(cache=True, nogil=True)
-def _inpaint_ns_padded(out: np.ndarray, missing: np.ndarray, radius: int) -> None:
-    height, width = out.shape
-    rows, cols = height + 2, width + 2
-    flags = np.zeros((rows, cols), np.uint8)
-    # arrival times are read only on holes, the band and the padding ring (the 4-neighbours of
-    # a hole); OpenCV starts them all at 1e6, the band then at 0
-    t = np.empty((rows, cols), np.float32)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _fill_hole(out: np.ndarray, flags: np.ndarray, t: np.ndarray, i: int, j: int, radius: int
+               ) -> np.float32:
+    """Fills hole (i, j) (padded coordinates): its arrival time, its value; returns the time."""
+    dist = min(min(_arrival_time(i - 1, j, i, j - 1, flags, t),
+                   _arrival_time(i + 1, j, i, j - 1, flags, t)),
+               min(_arrival_time(i - 1, j, i, j + 1, flags, t),
+                   _arrival_time(i + 1, j, i, j + 1, flags, t)))
+    t[i, j] = dist
+    out[i - 1, j - 1] = _fill_value(out, flags, i, j, radius)
+    flags[i, j] = _BAND
+    return dist
+
+
+_NO_KEY = np.iinfo(np.int64).max
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def inpaint_holes(out: np.ndarray, hole_y: np.ndarray, hole_x: np.ndarray, holes: int,
+                  radius: int, flags: np.ndarray, t: np.ndarray) -> None:
+    """In-paints the ``holes`` pixels listed, in raster order, by ``hole_y[:holes]``,
+    ``hole_x[:holes]`` of ``out`` (H, W), in place; the work is proportional to the holes.
+
+    ``flags`` (H + 2, W + 2) uint8 and ``t`` float32 are a workspace from `InpaintWorkspace`
+    (zero, with ``t`` at 1e6 on its outer ring); they are left as they were given.
+
+    OpenCV's queue starts with the band (the known pixels next to a hole, T = 0) in raster order,
+    and every band pixel, when it comes out, fills the neighbours that are still holes in the
+    order up, left, down, right. So a hole with a known neighbour is filled by the first of them
+    in raster order (up, left, right, down), and these fills come in the order of (that
+    neighbour's position, the direction from it). The holes filled from above, from the side and
+    from below are each already in that order when listed in raster order, so a three-way merge
+    gives the sequence without visiting the known pixels. The holes left (inside larger holes)
+    are filled from the heap afterwards, as OpenCV does.
+    """
+    rows, cols = flags.shape
     far = np.float32(1.0e6)
-    t[0, :] = far
-    t[rows - 1, :] = far
-    t[:, 0] = far
-    t[:, cols - 1] = far
-    holes = 0
-    for y in range(height):
-        for x in range(width):
-            if missing[y, x]:
-                flags[y + 1, x + 1] = _INSIDE
-                t[y + 1, x + 1] = far
-                holes += 1
-    if holes == 0:
-        return
-    # The queue. Band pixels (T = 0) all come before filled pixels (T > 0), in raster order, so
-    # they are a plain list; the filled ones go to a heap. Only a popped pixel's hole neighbours
-    # matter (KNOWN and BAND act alike everywhere else), so a filled pixel with no hole next to
-    # it is never queued: holes only ever become known, so it would pop and do nothing.
-    band_i = np.empty(4 * holes, np.int32)
-    band_j = np.empty(4 * holes, np.int32)
-    band = 0
-    for i in range(1, rows - 1):
-        for j in range(1, cols - 1):
-            if flags[i, j] == _KNOWN and _touches_hole(flags, i, j):
-                flags[i, j] = _BAND
-                t[i, j] = 0.0
-                band_i[band] = i
-                band_j[band] = j
-                band += 1
+    for h in range(holes):
+        flags[hole_y[h] + 1, hole_x[h] + 1] = _INSIDE
+        t[hole_y[h] + 1, hole_x[h] + 1] = far
+    # the band-phase fills, one sorted list per direction: key = 4 * filler index + direction
+    keys = np.empty((3, holes + 1), np.int64)
+    which = np.empty((3, holes), np.int32)
+    counts = np.zeros(3, np.int64)
+    for h in range(holes):
+        i = hole_y[h] + 1
+        j = hole_x[h] + 1
+        if i > 1 and flags[i - 1, j] != _INSIDE:
+            stream, key = 0, ((i - 1) * cols + j) * 4 + 2  # filled from above: its "down"
+        elif j > 1 and flags[i, j - 1] != _INSIDE:
+            stream, key = 1, (i * cols + j - 1) * 4 + 3  # from the left: its "right"
+        elif j < cols - 2 and flags[i, j + 1] != _INSIDE:
+            stream, key = 1, (i * cols + j + 1) * 4 + 1  # from the right: its "left"
+        elif i < rows - 2 and flags[i + 1, j] != _INSIDE:
+            stream, key = 2, ((i + 1) * cols + j) * 4 + 0  # from below: its "up"
+        else:
+            continue  # inside a larger hole: filled from the heap
+        keys[stream, counts[stream]] = key
+        which[stream, counts[stream]] = h
+        counts[stream] += 1
+    for stream in range(3):
+        keys[stream, counts[stream]] = _NO_KEY
+    # the heap of filled pixels that still touch a hole, ordered by (T, fill count)
     slot_i = np.empty(holes, np.int32)
     slot_j = np.empty(holes, np.int32)
-    heap_t = np.empty(holes, np.float32)
-    heap_order = np.empty(holes, np.int64)
+    heap = np.empty(holes, np.int64)
+    time_bits = np.empty(1, np.float32)
+    time_bits_u32 = time_bits.view(np.uint32)
     size = 0
-    pushes = band  # OpenCV's push counter: the band took the first numbers
-    next_band = 0
-    while next_band < band or size > 0:
-        if next_band < band:
-            ii = band_i[next_band]
-            jj = band_j[next_band]
-            next_band += 1
+    fills = 0
+    next_0 = next_1 = next_2 = 0
+    while True:
+        key_0 = keys[0, next_0]
+        key_1 = keys[1, next_1]
+        key_2 = keys[2, next_2]
+        if key_0 < key_1 and key_0 < key_2:
+            h = which[0, next_0]
+            next_0 += 1
+        elif key_1 < key_2:
+            h = which[1, next_1]
+            next_1 += 1
+        elif key_2 != _NO_KEY:
+            h = which[2, next_2]
+            next_2 += 1
         else:
-            slot = heap_order[0] - band
-            size = _pop(heap_t, heap_order, size)
-            ii = slot_i[slot]
-            jj = slot_j[slot]
-        flags[ii, jj] = _KNOWN
+            break
+        i = hole_y[h] + 1
+        j = hole_x[h] + 1
+        dist = _fill_hole(out, flags, t, i, j, radius)
+        if _touches_hole(flags, i, j):
+            slot_i[fills] = i
+            slot_j[fills] = j
+            time_bits[0] = dist
+            size = _push(heap, size, (np.int64(time_bits_u32[0]) << _ORDER_BITS) | fills)
+        fills += 1
+    while size > 0:
+        slot = heap[0] & _ORDER_MASK
+        size = _pop(heap, size)
+        ii = slot_i[slot]
+        jj = slot_j[slot]
         for q in range(4):
             if q == 0:
                 i, j = ii - 1, jj
@@ -265,22 +324,83 @@ def _inpaint_ns_padded(out: np.ndarray, missing: np.ndarray, radius: int) -> Non
                 i, j = ii + 1, jj
             else:
                 i, j = ii, jj + 1
-            if i <= 0 or j <= 0 or i > rows - 1 or j > cols - 1:
+            if flags[i, j] != _INSIDE:  # the padding ring is never a hole
                 continue
-            if flags[i, j] != _INSIDE:
-                continue
-            dist = min(min(_arrival_time(i - 1, j, i, j - 1, flags, t),
-                           _arrival_time(i + 1, j, i, j - 1, flags, t)),
-                       min(_arrival_time(i - 1, j, i, j + 1, flags, t),
-                           _arrival_time(i + 1, j, i, j + 1, flags, t)))
-            t[i, j] = dist
-            out[i - 1, j - 1] = _fill_value(out, flags, i, j, radius)
-            flags[i, j] = _BAND
+            dist = _fill_hole(out, flags, t, i, j, radius)
             if _touches_hole(flags, i, j):
-                slot_i[pushes - band] = i
-                slot_j[pushes - band] = j
-                size = _push(heap_t, heap_order, size, dist, pushes)
-            pushes += 1
+                slot_i[fills] = i
+                slot_j[fills] = j
+                time_bits[0] = dist
+                size = _push(heap, size, (np.int64(time_bits_u32[0]) << _ORDER_BITS) | fills)
+            fills += 1
+    for h in range(holes):  # give the workspace back as it came
+        flags[hole_y[h] + 1, hole_x[h] + 1] = _KNOWN
+        t[hole_y[h] + 1, hole_x[h] + 1] = 0.0
+
+
+class InpaintWorkspace:
+    """The scratch arrays of `inpaint_holes` for one frame size, reused from call to call.
+
+    Allocating and clearing them for every frame would cost as much as in-painting the holes of
+    a typical depth frame; `inpaint_holes` only touches and restores the entries at the holes.
+    ``missing`` is a hole mask to fill before `list_holes` (``missing_image`` is its (H, W)
+    view; the flat array is padded to whole 8-byte words, and the padding stays 0).
+    """
+
+    def __init__(self, shape: tuple[int, int]) -> None:
+        height, width = (int(n) for n in shape)
+        self.shape = (height, width)
+        self.flags = np.zeros((height + 2, width + 2), np.uint8)
+        self.t = np.zeros((height + 2, width + 2), np.float32)
+        # OpenCV starts every arrival time at 1e6 and the band at 0; only the padding ring (the
+        # outer neighbours of border holes) and the holes are read before they are set
+        self.t[0, :] = self.t[-1, :] = self.t[:, 0] = self.t[:, -1] = 1.0e6
+        self.hole_y = np.empty(height * width, np.int32)
+        self.hole_x = np.empty(height * width, np.int32)
+        self.missing = np.zeros(-(-height * width // 8) * 8, np.uint8)
+        self.missing_image = self.missing[:height * width].reshape(height, width)
+
+
+_workspaces = threading.local()
+
+
+def workspace_for(shape: tuple[int, int]) -> InpaintWorkspace:
+    """This thread's workspace for frames of ``shape`` (threads must not share one)."""
+    cache = getattr(_workspaces, "by_shape", None)
+    if cache is None:
+        cache = _workspaces.by_shape = {}
+    key = (int(shape[0]), int(shape[1]))
+    if key not in cache:
+        cache[key] = InpaintWorkspace(key)
+    return cache[key]
+
+
+@numba.njit(cache=True, nogil=True)
+def list_holes(missing: np.ndarray, width: int, hole_y: np.ndarray, hole_x: np.ndarray) -> int:
+    """Lists the nonzero entries of the flat mask ``missing`` (a workspace's, padded to whole
+    8-byte words) in raster order as (row, column) of a ``width``-wide image; returns the count.
+
+    Holes are a few percent of a depth frame, so most 8-pixel words are all zero and skipped.
+    """
+    words = missing.view(np.uint64)
+    holes = 0
+    for word in range(words.size):
+        if words[word] != 0:
+            for pixel in range(8 * word, 8 * word + 8):
+                if missing[pixel]:
+                    row = pixel // width
+                    hole_y[holes] = row
+                    hole_x[holes] = pixel - row * width
+                    holes += 1
+    return holes
+
+
+def _inpaint_with_mask(out: np.ndarray, missing: np.ndarray, radius: int) -> None:
+    work = workspace_for(out.shape)
+    work.missing_image[...] = missing
+    holes = list_holes(work.missing, out.shape[1], work.hole_y, work.hole_x)
+    if holes:
+        inpaint_holes(out, work.hole_y, work.hole_x, holes, radius, work.flags, work.t)
 
 
 def _checked(image: np.ndarray, missing: np.ndarray, caller: str) -> tuple[np.ndarray, np.ndarray]:
@@ -308,7 +428,7 @@ def inpaint_ns(image: np.ndarray, missing: np.ndarray, radius: float = 1.0) -> n
     """
     source, mask = _checked(np.asarray(image), missing, "inpaint_ns")
     out = source.copy()
-    _inpaint_ns_padded(out, mask, _reach(radius))
+    _inpaint_with_mask(out, mask, _reach(radius))
     return out
 
 
@@ -317,4 +437,4 @@ def inpaint_ns_in_place(image: np.ndarray, missing: np.ndarray, radius: float = 
     view, mask = _checked(image, missing, "inpaint_ns_in_place")
     if not view.flags.writeable:
         raise ValueError("inpaint_ns_in_place: image is read-only")
-    _inpaint_ns_padded(view, mask, _reach(radius))
+    _inpaint_with_mask(view, mask, _reach(radius))
