@@ -8,10 +8,12 @@ RealSense), recorded from the simulator (`piars.deploy.SimRobot`) on the easy st
 Without --run-dir a one-iteration PI-ARS run is made in a temporary folder: the time does not
 depend on the weights. Printed, in ms per control step (both cameras and the network):
 
-- exported, OpenCV in-paint: `ExportedPolicy` (the training-exact split: cv2 NS in-painting on
-  the robot, then the TorchScript module); the deployment path;
+- exported, NS pipeline + module: `ExportedPolicy` (the training-exact split: the training depth
+  pipeline, NS in-painting and down-sampling, on the robot, then the TorchScript module on the
+  24x32 frames); the deployment path;
 - exported, torch only: the TorchScript module alone on the raw frames (its own hole filling);
-- TorchScript on hole-free frames: the module when the frames have no holes;
+- TorchScript on hole-free full frames: the module when the 640x480 frames have no holes (it
+  down-samples them itself), and TorchScript on 24x32 frames (what the deploy path runs);
 - training-time path: process_depth + the engine's normaliser + the network (the reference);
 - in-painting of one raw front frame and of one rear frame: ours (`piars.envs.inpaint`, what
   the pipeline runs), and ``cv2.inpaint`` on the same front frame (equal values; the ratio of
@@ -124,6 +126,11 @@ def main(argv: list[str] | None = None) -> int:
               torch.from_numpy(inpaint_full_size(r.depth_rear_m, *policy.ranges["depth_rear"])),
               torch.from_numpy(r.proprio)) for r in readings]
 
+    rear_range = DepthRange(*policy.ranges["depth_rear"])
+    small = [(torch.from_numpy(process_depth(r.depth_front_m, front_range)),
+              torch.from_numpy(process_depth(r.depth_rear_m, rear_range)),
+              torch.from_numpy(r.proprio)) for r in readings]
+
     def clean_step(item):
         with torch.inference_mode():
             module(*item)
@@ -149,9 +156,10 @@ def main(argv: list[str] | None = None) -> int:
         cv2.inpaint(item[0], item[1], 1, cv2.INPAINT_NS)
 
     results = [
-        ("exported, OpenCV in-paint (deploy path)", timed(policy, readings, args.steps)),
+        ("exported, NS pipeline + module (deploy)", timed(policy, readings, args.steps)),
         ("exported, torch only (raw frames)", timed(torch_only, readings, args.steps // 4)),
-        ("TorchScript on hole-free frames", timed(clean_step, clean, args.steps)),
+        ("TorchScript on hole-free full frames", timed(clean_step, clean, args.steps)),
+        ("TorchScript on 24x32 frames", timed(clean_step, small, args.steps)),
         ("training-time path (reference)", timed(reference, readings, args.steps)),
         ("our NS in-paint (clip + fill), front frame", timed(inpaint_one, readings, args.steps)),
         ("our NS in-paint (clip + fill), rear frame", timed(inpaint_rear, readings, args.steps)),

@@ -1,11 +1,13 @@
 """Policies the control loop can call: reading -> command.
 
-- `ExportedPolicy`: the file `piars export` writes. By default the robot side in-paints each raw
-  frame first with OpenCV's NS algorithm (`piars.experiment.export.inpaint_full_size`, the
-  training code, which computes it with `piars.envs.inpaint`), and the TorchScript module does
-  the rest (clip, area down-sampling, normalisation, networks): the split that reproduces
-  training to 1e-5. ``opencv_inpaint=False`` runs the module alone on the raw frames (no numpy
-  or numba on the robot; its torch hole filling differs from NS inside holes).
+- `ExportedPolicy`: the file `piars export` writes. By default the robot side runs each raw
+  frame through the training depth pipeline (`piars.envs.depth.process_depth`: clip, OpenCV's
+  NS in-painting computed by `piars.envs.inpaint`, area down-sampling to 24x32), and the
+  TorchScript module does the rest (its clip and resize leave a 24x32 frame as it is;
+  normalisation, networks): the split that reproduces training to 1e-5, and the cheaper one
+  (the module's own down-sampling of two full frames costs about 0.6 ms per step).
+  ``opencv_inpaint=False`` runs the module alone on the raw frames (no numpy or numba on the
+  robot; its torch hole filling differs from NS inside holes).
 - `TrainingTimePolicy`: the run folder's policy exactly as the training rollouts ran it
   (process_depth on each frame, the engine's normaliser, the network), the reference.
 
@@ -44,6 +46,13 @@ class _FrameStacks:
             stack.append(frame)
 
 
+def _pipeline(raw: np.ndarray, depth_range: Any, process_depth: Any) -> np.ndarray:
+    raw = np.asarray(raw)
+    if raw.ndim == 3:  # a (C, H, W) stack of raw frames
+        return np.stack([process_depth(frame, depth_range) for frame in raw])
+    return process_depth(raw, depth_range)
+
+
 class ExportedPolicy:
     """Callable(reading) -> command (20,) float32 from an exported TorchScript file."""
 
@@ -64,8 +73,9 @@ class ExportedPolicy:
         self.frame_stack = int(cams["depth_front"].get("frame_stack", 1))
         self.opencv_inpaint = bool(opencv_inpaint)
         if self.opencv_inpaint:
-            from piars.envs.depth import warm_up_inpainting
+            from piars.envs.depth import DepthRange, warm_up_inpainting
 
+            self._depth_ranges = {k: DepthRange(*r) for k, r in self.ranges.items()}
             warm_up_inpainting()  # not inside the first control step
         self.policy_dt_s = float(self.metadata.get("policy_dt_s", 0.05))
         self._stacks = _FrameStacks(self.frame_stack)
@@ -76,10 +86,10 @@ class ExportedPolicy:
     def _raw(self, reading: SensorReading) -> tuple[torch.Tensor, torch.Tensor]:
         front, rear = reading.depth_front_m, reading.depth_rear_m
         if self.opencv_inpaint:
-            from piars.experiment.export import inpaint_full_size
+            from piars.envs.depth import process_depth
 
-            front = inpaint_full_size(front, *self.ranges["depth_front"])
-            rear = inpaint_full_size(rear, *self.ranges["depth_rear"])
+            front = _pipeline(front, self._depth_ranges["depth_front"], process_depth)
+            rear = _pipeline(rear, self._depth_ranges["depth_rear"], process_depth)
         return (torch.from_numpy(np.ascontiguousarray(front, dtype=np.float32)),
                 torch.from_numpy(np.ascontiguousarray(rear, dtype=np.float32)))
 

@@ -20,11 +20,12 @@ in-painting (``cv2.INPAINT_NS``) is a fast-marching algorithm that fills one pix
 the order of a priority queue, and the value of each pixel depends on that order. The module
 therefore fills holes with its own vectorised rule (`fill_missing`: layer by layer from the hole
 boundary, each pixel the mean of its already-known 4-neighbours), which differs from NS inside
-holes. Where the training-exact result matters, the robot in-paints first with OpenCV
-(`inpaint_full_size`, the same code as training, no resize) and hands the module the hole-free
-full-size frames; everything after the in-painting (clip, area down-sampling, normalisation,
-networks) runs in the module and matches the training-time policy to 1e-5 (tests/test_export.py).
-`piars.deploy.policy.ExportedPolicy` does exactly that split.
+holes. Where the training-exact result matters, the robot runs the training depth pipeline
+first (`piars.envs.depth.process_depth`: NS in-painting and down-sampling, the same code as
+training) and hands the module the 24x32 frames, which its clip and resize leave unchanged; or
+it in-paints only (`inpaint_full_size`) and hands the module the hole-free full-size frames,
+which it clips and down-samples itself. Both match the training-time policy to 1e-5
+(tests/test_export.py); `piars.deploy.policy.ExportedPolicy` takes the first, cheaper, path.
 
 The file also carries ``piars.json`` (TorchScript extra file): the cameras' ranges and frame
 stacks, the action names and bounds, the proprio layout and the policy rate.
