@@ -72,6 +72,14 @@ def test_input_is_not_modified_and_any_float_dtype_is_accepted():
     out = process_depth(depth, RANGE)
     np.testing.assert_array_equal(np.isnan(depth), np.isnan(before))
     assert out.dtype == np.float32
+    # a float32 frame is read in place, never written, and a strided view reads as its copy
+    frame = before.astype(np.float32)
+    kept = frame.copy()
+    np.testing.assert_array_equal(process_depth(frame, RANGE), out)
+    np.testing.assert_array_equal(frame, kept)
+    wide = np.zeros((48, 128), np.float32)
+    wide[:, ::2] = frame
+    np.testing.assert_array_equal(process_depth(wide[:, ::2], RANGE), out)
 
 
 def test_bad_input_raises_config_error():

@@ -120,10 +120,11 @@ def process_depth(raw_depth_m: np.ndarray, depth_range: DepthRange,
         raise ConfigError(
             f"process_depth: raw_depth_m must be 2-d (H, W) with H >= {output_shape[0]} and "
             f"W >= {output_shape[1]}, got shape {depth.shape}")
-    depth = np.array(depth, dtype=np.float32, order="C", copy=True)
+    raw = np.ascontiguousarray(depth, dtype=np.float32)  # no copy for a float32 frame
+    depth = np.empty(raw.shape, np.float32)  # the caller's frame is not written
     near_m, far_m = np.float32(depth_range.near_m), np.float32(depth_range.far_m)
     work = workspace_for(depth.shape)
-    _mark_missing_and_clip(depth, near_m, far_m, work.missing_image)
+    _mark_missing_and_clip(raw, depth, near_m, far_m, work.missing_image)
     holes = list_holes(work.missing, depth.shape[1], work.hole_y, work.hole_x)
     if holes == depth.size:  # nothing to in-paint from (the sky, a covered lens)
         depth.fill(far_m)
@@ -140,19 +141,21 @@ def process_depth(raw_depth_m: np.ndarray, depth_range: DepthRange,
 
 
 @numba.njit(cache=True, nogil=True)
-def _mark_missing_and_clip(depth: np.ndarray, near_m: np.float32, far_m: np.float32,
-                           missing: np.ndarray) -> None:
-    """One pass: mark the missing pixels (NaN, +-inf, below ``near_m``) in ``missing`` and set
-    them to 0 (the in-painting must not see NaN), clip the rest to ``far_m``.
+def _mark_missing_and_clip(raw: np.ndarray, depth: np.ndarray, near_m: np.float32,
+                           far_m: np.float32, missing: np.ndarray) -> None:
+    """One pass from ``raw`` to ``depth`` (C-contiguous, same shape): mark the missing pixels
+    (NaN, +-inf, below ``near_m``) in ``missing`` and write them as 0 (the in-painting must not
+    see NaN), clip the rest to ``far_m``.
 
     Written without a branch on the pixel, so that it compiles to vector instructions. Float32
     comparisons with float32 limits, as numpy's with Python-float limits.
     """
+    source = raw.ravel()
     flat = depth.ravel()
     flat_missing = missing.ravel()
     zero = np.float32(0.0)
     for pixel in range(flat.size):
-        value = flat[pixel]
+        value = source[pixel]
         valid = (value >= near_m) & (value < np.inf)
         flat_missing[pixel] = not valid
         flat[pixel] = min(value, far_m) if valid else zero
