@@ -155,3 +155,23 @@ def test_threads_get_their_own_workspace():
     thread.start()
     thread.join()
     assert workspace_for((8, 8)) is mine and theirs[0] is not mine
+
+
+def test_the_queue_pops_in_the_order_of_a_reference_heap():
+    import heapq
+
+    from piars.envs.inpaint import _pop, _push
+
+    rng = np.random.default_rng(13)
+    heap = np.empty(2000, np.int64)
+    size, reference = 0, []
+    for _ in range(6000):
+        if size == 0 or rng.random() < 0.55:
+            entry = int(rng.integers(0, 1 << 40))
+            size = _push(heap, size, np.int64(entry))
+            heapq.heappush(reference, entry)
+        else:
+            top = int(heap[0])
+            size = _pop(heap, size)
+            assert top == heapq.heappop(reference)
+    assert size == len(reference)

@@ -28,7 +28,7 @@ How this is faster with the same numbers: the work is proportional to the holes,
 and clearing whole images; the band's first fills come from a merge, see there); the gradient
 and the alignment floor select between precomputed cases instead of branching on which
 neighbours are holes and on the noise (mispredicted branches were most of the cost); the queue
-is a binary heap of packed int64 keys.
+is a 4-ary heap of packed int64 keys.
 """
 
 from __future__ import annotations
@@ -78,12 +78,14 @@ _ORDER_BITS = 32
 _ORDER_MASK = (1 << _ORDER_BITS) - 1
 
 
+# A 4-ary heap: half the levels of a binary one, and the four children of a node share a
+# cache line.
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _push(heap: np.ndarray, size: int, entry: np.int64) -> int:
-    """Binary-heap insert; returns the new size."""
+    """Heap insert; returns the new size."""
     position = size
     while position > 0:
-        parent = (position - 1) >> 1
+        parent = (position - 1) >> 2
         if heap[parent] <= entry:
             break
         heap[position] = heap[parent]
@@ -96,23 +98,34 @@ def _push(heap: np.ndarray, size: int, entry: np.int64) -> int:
 def _pop(heap: np.ndarray, size: int) -> int:
     """Removes the root (read heap[0] first); returns the new size.
 
-    Floyd's order: the gap left by the root goes down to a leaf by the smaller child (a
-    selection, no unpredictable branch), then the last entry rises from there (new entries are
-    late, so it rarely rises far).
+    Floyd's order: the gap left by the root goes down to a leaf by the smallest child, then the
+    last entry rises from there (new entries are late, so it rarely rises far).
     """
     size -= 1
     last = heap[size]
     position = 0
-    child = 1
-    while child < size:
-        right = child + 1
-        if right < size and heap[right] < heap[child]:
-            child = right
-        heap[position] = heap[child]
-        position = child
-        child = 2 * position + 1
+    first = 1
+    while first + 3 < size:
+        best = first
+        smallest = heap[first]
+        for child in range(first + 1, first + 4):
+            if heap[child] < smallest:
+                smallest = heap[child]
+                best = child
+        heap[position] = smallest
+        position = best
+        first = 4 * position + 1
+    if first < size:  # a last, partial group of children
+        best = first
+        smallest = heap[first]
+        for child in range(first + 1, size):
+            if heap[child] < smallest:
+                smallest = heap[child]
+                best = child
+        heap[position] = smallest
+        position = best
     while position > 0:
-        parent = (position - 1) >> 1
+        parent = (position - 1) >> 2
         if heap[parent] <= last:
             break
         heap[position] = heap[parent]
