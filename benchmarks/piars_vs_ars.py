@@ -67,8 +67,13 @@ def run_one(root: Path, task: str, algo: str, seed: int, args: argparse.Namespac
     return run_dir
 
 
+def _standard_error(values: list[float]) -> float:
+    return statistics.stdev(values) / math.sqrt(len(values)) if len(values) > 1 else math.nan
+
+
 def summary_rows(run_dirs: list[Path], episodes: int) -> list[str]:
-    """Markdown rows: algo, runs, first and final evaluation (mean +- s.e.), per-run finals."""
+    """Markdown rows: algo, runs, first and final evaluation (mean +- s.e.), the change over the
+    run, per-run finals."""
     rows = []
     for algo in PRESETS:
         if not any(f"-{PRESETS[algo]}-s" in d.name for d in run_dirs):
@@ -82,9 +87,12 @@ def summary_rows(run_dirs: list[Path], episodes: int) -> list[str]:
             firsts.append(evals[0]["eval_return_mean"])
             finals.append(evals[-1]["eval_return_mean"])
         n = len(finals)
-        se = statistics.stdev(finals) / math.sqrt(n) if n > 1 else math.nan
+        # each run's change from its own start (its initial policy on its own courses): the
+        # seeds' starting points differ more than the algorithms do
+        changes = [final - first for first, final in zip(firsts, finals, strict=True)]
         rows.append(f"| {algo} | {n} | {episodes} | {statistics.mean(firsts):.3f} | "
-                    f"{statistics.mean(finals):.3f} +- {se:.3f} | "
+                    f"{statistics.mean(finals):.3f} +- {_standard_error(finals):.3f} | "
+                    f"{statistics.mean(changes):+.3f} +- {_standard_error(changes):.3f} | "
                     f"{', '.join(f'{v:.2f}' for v in finals)} |")
     return rows
 
@@ -123,7 +131,8 @@ def main(argv: list[str] | None = None) -> int:
                         f"{task}: {args.directions} directions, {len(args.seeds)} seeds"],
                        check=True)
         print(f"\n{task}\n| algo | runs | episodes | first eval (mean) | final eval (mean +- s.e.) "
-              f"| per-run final evals |\n|---|---|---|---|---|---|")
+              f"| final - first per run (mean +- s.e.) | per-run final evals |\n"
+              f"|---|---|---|---|---|---|---|")
         print("\n".join(summary_rows(run_dirs, args.episodes)))
     return 0
 
