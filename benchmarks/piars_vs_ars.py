@@ -73,12 +73,13 @@ def _standard_error(values: list[float]) -> float:
 
 def summary_rows(run_dirs: list[Path], episodes: int) -> list[str]:
     """Markdown rows: algo, runs, first and final evaluation (mean +- s.e.), the change over the
-    run, per-run finals."""
+    run (final and mean of the last three evaluations, each against the run's first), per-run
+    finals."""
     rows = []
     for algo in PRESETS:
         if not any(f"-{PRESETS[algo]}-s" in d.name for d in run_dirs):
             continue
-        firsts, finals = [], []
+        firsts, finals, late_changes = [], [], []
         for run_dir in run_dirs:
             if f"-{PRESETS[algo]}-s" not in run_dir.name:
                 continue
@@ -86,6 +87,9 @@ def summary_rows(run_dirs: list[Path], episodes: int) -> list[str]:
                      if r["episodes"] <= episodes and math.isfinite(r["eval_return_mean"])]
             firsts.append(evals[0]["eval_return_mean"])
             finals.append(evals[-1]["eval_return_mean"])
+            # the last three evaluations averaged: less exposed to one evaluation's luck
+            late = [r["eval_return_mean"] for r in evals[-3:]]
+            late_changes.append(statistics.mean(late) - firsts[-1])
         n = len(finals)
         # each run's change from its own start (its initial policy on its own courses): the
         # seeds' starting points differ more than the algorithms do
@@ -93,6 +97,8 @@ def summary_rows(run_dirs: list[Path], episodes: int) -> list[str]:
         rows.append(f"| {algo} | {n} | {episodes} | {statistics.mean(firsts):.3f} | "
                     f"{statistics.mean(finals):.3f} +- {_standard_error(finals):.3f} | "
                     f"{statistics.mean(changes):+.3f} +- {_standard_error(changes):.3f} | "
+                    f"{statistics.mean(late_changes):+.3f} +- "
+                    f"{_standard_error(late_changes):.3f} | "
                     f"{', '.join(f'{v:.2f}' for v in finals)} |")
     return rows
 
@@ -131,8 +137,8 @@ def main(argv: list[str] | None = None) -> int:
                         f"{task}: {args.directions} directions, {len(args.seeds)} seeds"],
                        check=True)
         print(f"\n{task}\n| algo | runs | episodes | first eval (mean) | final eval (mean +- s.e.) "
-              f"| final - first per run (mean +- s.e.) | per-run final evals |\n"
-              f"|---|---|---|---|---|---|---|")
+              f"| final - first per run (mean +- s.e.) | last 3 evals - first per run "
+              f"| per-run final evals |\n|---|---|---|---|---|---|---|---|")
         print("\n".join(summary_rows(run_dirs, args.episodes)))
     return 0
 
