@@ -46,7 +46,10 @@ class _FrameStacks:
             stack.append(frame)
 
 
-def _pipeline(raw: np.ndarray, depth_range: Any, process_depth: Any) -> np.ndarray:
+def _pipeline(raw: np.ndarray, depth_range: Any) -> np.ndarray:
+    """The training depth pipeline on one raw frame, or on each frame of a (C, H, W) stack."""
+    from piars.envs.depth import process_depth  # numba: only for the default, exact path
+
     raw = np.asarray(raw)
     if raw.ndim == 3:  # a (C, H, W) stack of raw frames
         return np.stack([process_depth(frame, depth_range) for frame in raw])
@@ -86,10 +89,8 @@ class ExportedPolicy:
     def _raw(self, reading: SensorReading) -> tuple[torch.Tensor, torch.Tensor]:
         front, rear = reading.depth_front_m, reading.depth_rear_m
         if self.opencv_inpaint:
-            from piars.envs.depth import process_depth
-
-            front = _pipeline(front, self._depth_ranges["depth_front"], process_depth)
-            rear = _pipeline(rear, self._depth_ranges["depth_rear"], process_depth)
+            front = _pipeline(front, self._depth_ranges["depth_front"])
+            rear = _pipeline(rear, self._depth_ranges["depth_rear"])
         return (torch.from_numpy(np.ascontiguousarray(front, dtype=np.float32)),
                 torch.from_numpy(np.ascontiguousarray(rear, dtype=np.float32)))
 
