@@ -80,8 +80,7 @@ def test_standing_supports_weight() -> None:
     check_constraints(sol.plan_forces_yaw, all_stance())
 
 
-@pytest.mark.parametrize("with_landing", [False, True])
-def test_condensing_matches_a_rollout_least_squares(with_landing: bool) -> None:
+def test_condensing_matches_a_rollout_least_squares() -> None:
     """Unconstrained optimum of a cost built by rolling the discrete model out step by step."""
     mpc = ConvexMPC(MPCParams(eps_abs=1e-8, eps_rel=1e-8, max_iter=100000))
     state = standing_state(
@@ -94,15 +93,10 @@ def test_condensing_matches_a_rollout_least_squares(with_landing: bool) -> None:
     schedule = all_stance()
     schedule[4:, 1] = False
     schedule[:3, 2] = False  # RR in swing now, lands at step 3
-    landing = FEET + np.array([0.08, 0.01, -0.01]) if with_landing else None
-    sol = mpc.solve(state, des, FEET, schedule, landing_positions_yaw=landing)
+    sol = mpc.solve(state, des, FEET, schedule)
     assert sol.ok
 
     a_d, b_d = mpc.discrete_model(state.roll_rad, state.pitch_rad, FEET)
-    if with_landing:
-        # Legs in swing now act from their landing positions once they are down.
-        _, b_landing = mpc.discrete_model(state.roll_rad, state.pitch_rad, landing)
-        b_d[:, 6:9] = b_landing[:, 6:9]
     x0 = np.concatenate(
         (
             [0.03, -0.02, 0.0, 0.0, 0.0, 0.45],

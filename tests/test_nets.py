@@ -156,10 +156,10 @@ def test_normalizer_merging_is_order_independent_and_normalises():
     torch.testing.assert_close(whole.stats["x"].mean, parts.stats["x"].mean)
     torch.testing.assert_close(whole.stats["x"].var, parts.stats["x"].var)
     np.testing.assert_allclose(whole.stats["x"].mean.numpy(), data.mean(0), rtol=1e-10)
-    np.testing.assert_allclose(whole.stats["x"].var.numpy(), data.var(0), rtol=1e-10)
+    np.testing.assert_allclose(whole.stats["x"].var.numpy(), data.var(0, ddof=1), rtol=1e-10)
     out = whole.normalize("x", torch.as_tensor(data, dtype=torch.float32)).numpy()
     np.testing.assert_allclose(out.mean(0), 0.0, atol=1e-5)
-    np.testing.assert_allclose(out.std(0), 1.0, atol=1e-4)
+    np.testing.assert_allclose(out.std(0, ddof=1), 1.0, atol=1e-4)
     clipped = ObservationNormalizer({"x": (1,)}, clip=2.0)
     assert float(clipped.normalize("x", torch.tensor([[100.0]]))) == 2.0
     # A constant element is divided by min_std, not by zero.

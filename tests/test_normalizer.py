@@ -4,9 +4,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from piars.moments import Moments
 from piars.runtime.normalizer import (
     FLAT_KEY,
-    Moments,
     MomentsCollector,
     ObservationNormalizer,
 )
@@ -24,7 +24,7 @@ def test_merged_moments_equal_the_moments_of_all_data(sizes, seed):
     assert m.count == len(data)
     assert np.allclose(m.mean, data.mean(0))
     if len(data) > 1:
-        assert np.allclose(m.std(), data.std(0, ddof=1))
+        assert np.allclose(np.sqrt(m.variance()), data.std(0, ddof=1))
 
 
 def test_merge_order_fixed_gives_identical_bits_whatever_the_grouping():

@@ -294,7 +294,7 @@ def test_reward_moments_match_numpy_over_all_batches():
     everything = np.concatenate([b.reshape(-1) for b in batches])
     assert moments.count == everything.size
     assert moments.mean == pytest.approx(everything.mean(), rel=1e-12)
-    assert moments.std == pytest.approx(everything.std(), rel=1e-9)
+    assert moments.std == pytest.approx(everything.std(ddof=1), rel=1e-9)
     restored = RewardMoments()
     restored.load_state_dict(moments.state_dict())
     assert restored.state_dict() == moments.state_dict()

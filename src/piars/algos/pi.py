@@ -38,6 +38,7 @@ import torch
 
 from piars.config import PIConfig
 from piars.errors import CheckpointError
+from piars.moments import Moments
 from piars.nets.encoder import Encoder, init_parameters
 from piars.nets.pi_heads import PIAuxiliary
 
@@ -69,38 +70,35 @@ def reward_per_sample(predicted: torch.Tensor, rewards: torch.Tensor) -> torch.T
 
 
 class RewardMoments:
-    """Running count, mean and sum of squared deviations of rewards (Chan et al.'s merge)."""
+    """The running scale of the rewards the PI reward loss sees (`piars.moments.Moments`)."""
 
     def __init__(self) -> None:
-        self.count, self.mean, self.m2 = 0, 0.0, 0.0
+        self.moments = Moments.empty(())
 
     def update(self, rewards: np.ndarray) -> None:
-        values = np.asarray(rewards, np.float64).reshape(-1)
-        n = values.size
-        if n == 0:
-            return
-        batch_mean = float(values.mean())
-        batch_m2 = float(((values - batch_mean) ** 2).sum())
-        total = self.count + n
-        delta = batch_mean - self.mean
-        self.mean += delta * n / total
-        self.m2 += batch_m2 + delta * delta * self.count * n / total
-        self.count = total
+        self.moments.update(np.asarray(rewards, np.float64).reshape(-1))
+
+    @property
+    def count(self) -> int:
+        return self.moments.count
+
+    @property
+    def mean(self) -> float:
+        return float(self.moments.mean)
 
     @property
     def std(self) -> float:
-        std = math.sqrt(self.m2 / self.count) if self.count > 0 else 1.0
+        std = math.sqrt(float(self.moments.variance()))
         return std if std > MIN_REWARD_STD else 1.0
 
     def normalize(self, rewards: torch.Tensor) -> torch.Tensor:
         return (rewards - self.mean) / self.std
 
     def state_dict(self) -> dict[str, float]:
-        return {"count": self.count, "mean": self.mean, "m2": self.m2}
+        return {"count": self.count, "mean": self.mean, "m2": float(self.moments.m2)}
 
     def load_state_dict(self, state: Mapping[str, float]) -> None:
-        self.count = int(state["count"])
-        self.mean, self.m2 = float(state["mean"]), float(state["m2"])
+        self.moments = Moments.from_state((state["count"], state["mean"], state["m2"]))
 
 
 def _tensor(value: Any) -> torch.Tensor:

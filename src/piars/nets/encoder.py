@@ -21,6 +21,7 @@ import torch
 from torch import nn
 
 from piars.errors import ConfigError
+from piars.moments import Moments
 
 PROPRIO_KEY = "proprio"
 GOAL_KEY = "goal"
@@ -56,13 +57,25 @@ def order_camera_keys(keys: Iterable[str]) -> tuple[str, ...]:
 
 
 class _KeyStatistics(nn.Module):
-    """Running count, mean and variance of one observation key (buffers, float64)."""
+    """Running count, mean and sum of squared deviations of one observation key (buffers,
+    float64), and the variance the forward pass divides by (derived from them by
+    `piars.moments.Moments`, or set from outside by ``set_statistics``)."""
 
     def __init__(self, shape: Sequence[int]) -> None:
         super().__init__()
         self.register_buffer("count", torch.zeros((), dtype=torch.float64))
         self.register_buffer("mean", torch.zeros(tuple(shape), dtype=torch.float64))
+        self.register_buffer("m2", torch.zeros(tuple(shape), dtype=torch.float64))
         self.register_buffer("var", torch.ones(tuple(shape), dtype=torch.float64))
+
+    def moments(self) -> Moments:
+        return Moments(int(self.count), self.mean.numpy().copy(), self.m2.numpy().copy())
+
+    def assign(self, moments: Moments) -> None:
+        self.count.fill_(float(moments.count))
+        self.mean.copy_(torch.from_numpy(moments.mean))
+        self.m2.copy_(torch.from_numpy(moments.m2))
+        self.var.copy_(torch.from_numpy(moments.variance()))
 
 
 class ObservationNormalizer(nn.Module):
@@ -109,48 +122,21 @@ class ObservationNormalizer(nn.Module):
 
     @torch.no_grad()
     def update(self, batch: ObservationBatch) -> None:
-        """Merge the statistics of a batch (leading axis = samples) into the running ones.
-
-        Uses the parallel-variance formula (Chan et al.), so merging batches in a fixed order
-        gives the same result however the samples were split.
-        """
+        """Merge the statistics of a batch (leading axis = samples) into the running ones
+        (`piars.moments.Moments`: merging batches in a fixed order gives the same result
+        however the samples were split)."""
         for key in self.shapes:
             if key not in batch:
                 continue
             value = batch[key]
             if isinstance(value, torch.Tensor):
-                x = value.detach().to(torch.float64)
-            else:
-                x = torch.as_tensor(np.asarray(value, dtype=np.float64))
-            x = x.reshape((-1, *self.shapes[key]))
-            n = x.shape[0]
-            if n == 0:
+                value = value.detach().cpu().numpy()
+            x = np.asarray(value, dtype=np.float64).reshape((-1, *self.shapes[key]))
+            if x.shape[0] == 0:
                 continue
-            mean = x.mean(dim=0)
-            m2 = ((x - mean) ** 2).sum(dim=0)
-            self.merge(key, n, mean, m2)
-
-    @torch.no_grad()
-    def merge(self, key: str, count: float, mean: torch.Tensor, m2: torch.Tensor) -> None:
-        """Merge (count, mean, sum of squared deviations) of new samples for one key."""
-        stats = self.stats[key]
-        n_a = float(stats.count)
-        n_b = float(count)
-        if n_b <= 0:
-            return
-        mean = torch.as_tensor(mean, dtype=torch.float64).reshape(self.shapes[key])
-        m2 = torch.as_tensor(m2, dtype=torch.float64).reshape(self.shapes[key])
-        n = n_a + n_b
-        if n_a == 0:
-            new_mean, new_m2 = mean, m2
-        else:
-            delta = mean - stats.mean
-            new_mean = stats.mean + delta * (n_b / n)
-            new_m2 = stats.var * n_a + m2 + delta**2 * (n_a * n_b / n)
-        stats.count.fill_(n)
-        stats.mean.copy_(new_mean)
-        # Population variance; a single sample leaves variance 1 so it does not divide by ~0.
-        stats.var.copy_(new_m2 / n if n > 1 else torch.ones_like(new_m2))
+            moments = self.stats[key].moments()
+            moments.update(x)
+            self.stats[key].assign(moments)
 
     @torch.no_grad()
     def set_statistics(
@@ -160,7 +146,8 @@ class ObservationNormalizer(nn.Module):
         std: torch.Tensor | np.ndarray,
         count: float = 1.0,
     ) -> None:
-        """Overwrite one key's statistics, e.g. from the ARS engine's merged normaliser."""
+        """Overwrite one key's statistics, e.g. from the ARS engine's merged normaliser (its
+        std, floored its own way, is divided by as given)."""
         if key not in self.stats:
             raise ConfigError(f"normalizer key: {key!r} is not one of {sorted(self.stats)}")
         stats = self.stats[key]
@@ -169,6 +156,7 @@ class ObservationNormalizer(nn.Module):
         stats.var.copy_(torch.as_tensor(np.asarray(std), dtype=torch.float64)
                         .reshape(self.shapes[key]) ** 2)
         stats.count.fill_(float(count))
+        stats.m2.copy_(stats.var * max(float(count) - 1.0, 0.0))
 
 
 class CameraCNN(nn.Module):

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from piars.moments import Moments
+
 Observation = np.ndarray | Mapping[str, np.ndarray]
 
 # The key under which a flat (non-dict) observation is stored.
@@ -29,41 +31,9 @@ def _items(obs: Observation) -> Iterable[tuple[str, np.ndarray]]:
     return ((FLAT_KEY, obs),)
 
 
-@dataclass
-class Moments:
-    """Count, mean and sum of squared deviations (float64), mergeable (Chan et al.)."""
-
-    count: int
-    mean: np.ndarray
-    m2: np.ndarray
-
-    @classmethod
-    def empty(cls, shape: tuple[int, ...]) -> Moments:
-        return cls(0, np.zeros(shape, np.float64), np.zeros(shape, np.float64))
-
-    @classmethod
-    def from_batch(cls, batch: np.ndarray) -> Moments:
-        x = np.asarray(batch, dtype=np.float64)
-        mean = x.mean(axis=0)
-        return cls(int(x.shape[0]), mean, ((x - mean) ** 2).sum(axis=0))
-
-    def merge(self, other: Moments) -> None:
-        if other.count == 0:
-            return
-        if self.count == 0:
-            self.count, self.mean, self.m2 = other.count, other.mean.copy(), other.m2.copy()
-            return
-        total = self.count + other.count
-        delta = other.mean - self.mean
-        self.mean = self.mean + delta * (other.count / total)
-        self.m2 = self.m2 + other.m2 + delta**2 * (self.count * other.count / total)
-        self.count = total
-
-    def std(self) -> np.ndarray:
-        if self.count < 2:
-            return np.ones_like(self.mean)
-        std = np.sqrt(self.m2 / (self.count - 1))
-        return np.where(std < MIN_STD, 1.0, std)
+def _std(moments: Moments) -> np.ndarray:
+    std = np.sqrt(moments.variance())
+    return np.where(std < MIN_STD, 1.0, std)
 
 
 @dataclass(frozen=True)
@@ -112,7 +82,7 @@ class ObservationNormalizer:
 
     def snapshot(self) -> NormalizerSnapshot:
         mean = {k: m.mean.copy() for k, m in self.moments.items()}
-        std = {k: m.std() for k, m in self.moments.items()}
+        std = {k: _std(m) for k, m in self.moments.items()}
         return NormalizerSnapshot(mean, std, self.clip)
 
     def merge(self, per_rollout: Iterable[Mapping[str, Moments]]) -> None:
@@ -128,11 +98,8 @@ class ObservationNormalizer:
         return max((m.count for m in self.moments.values()), default=0)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"clip": self.clip,
-                "moments": {k: (m.count, m.mean.copy(), m.m2.copy())
-                            for k, m in self.moments.items()}}
+        return {"clip": self.clip, "moments": {k: m.state() for k, m in self.moments.items()}}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.clip = state["clip"]
-        self.moments = {k: Moments(int(c), np.array(mean), np.array(m2))
-                        for k, (c, mean, m2) in state["moments"].items()}
+        self.moments = {k: Moments.from_state(m) for k, m in state["moments"].items()}

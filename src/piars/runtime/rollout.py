@@ -17,8 +17,9 @@ import numpy as np
 import torch
 
 import piars.envs  # noqa: F401  (registers the piars environment ids in this process)
+from piars.moments import Moments
 from piars.runtime.noise import STREAM_INIT, derive_seed, shared_noise_table
-from piars.runtime.normalizer import Moments, MomentsCollector, NormalizerSnapshot
+from piars.runtime.normalizer import MomentsCollector, NormalizerSnapshot
 from piars.runtime.policies import (
     FlatParameters,
     actor_for,

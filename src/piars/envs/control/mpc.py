@@ -204,19 +204,14 @@ class _Pattern:
 
     def __init__(self, schedule: np.ndarray) -> None:
         h = schedule.shape[0]
-        width = 2 * 3 * NUM_LEGS
+        width = 3 * NUM_LEGS
         self.stance = schedule
         stance_idx = np.flatnonzero(schedule.reshape(-1))
         self.num_forces = len(stance_idx)
         self.steps_idx, self.legs_idx = np.divmod(stance_idx, NUM_LEGS)
-        # A leg in swing now pushes, once it lands, from its landing position: columns 12..23
-        # of the per-force accelerations (columns 0..11 use the current foot positions).
-        lands = ~schedule[0, self.legs_idx]
         var_step = np.repeat(self.steps_idx, 3)
-        var_col = (3 * (self.legs_idx + NUM_LEGS * lands)[:, None] + np.arange(3)[None, :]).reshape(
-            -1
-        )
-        # Variable a is column var_col[a] of horizon step var_step[a] in (step, 24) layouts.
+        var_col = (3 * self.legs_idx[:, None] + np.arange(3)[None, :]).reshape(-1)
+        # Variable a is column var_col[a] of horizon step var_step[a] in (step, 12) layouts.
         self.q_take = var_step * width + var_col
         # Upper triangle of P in OSQP's CSC order (= row-major lower triangle, P symmetric).
         a, b = np.tril_indices(3 * self.num_forces)
@@ -257,12 +252,11 @@ class ConvexMPC:
         self._reg = p.force_regularization * self._mg**2
         # Accelerations per unit force (m*g units): rows 0-2 angular, 3-5 linear. _pos_rows
         # holds what the angle and position rows see: E times the angular rows, the linear ones.
-        self._acc = np.zeros((6, 2 * 3 * NUM_LEGS))
-        for leg in range(2 * NUM_LEGS):
+        self._acc = np.zeros((6, 3 * NUM_LEGS))
+        for leg in range(NUM_LEGS):
             self._acc[3:6, 3 * leg : 3 * leg + 3] = np.eye(3) * (self._mg / p.mass_kg)
-        self._pos_rows = np.zeros((6, 2 * 3 * NUM_LEGS))
-        self._lever_arms = np.zeros((2 * NUM_LEGS, 3))
-        self._skew = np.zeros((2 * NUM_LEGS, 3, 3))
+        self._pos_rows = np.zeros((6, 3 * NUM_LEGS))
+        self._skew = np.zeros((NUM_LEGS, 3, 3))
         self._pos_rows[3:6] = self._acc[3:6]
         self._err_pos = np.zeros((h, 6))
         self._err_vel = np.zeros((h, 6))
@@ -371,14 +365,12 @@ class ConvexMPC:
         desired: MPCDesired,
         foot_positions_yaw: np.ndarray,
         contact_schedule: np.ndarray,
-        landing_positions_yaw: np.ndarray | None = None,
     ) -> MPCSolution:
         """Ground reaction forces for the current step; ok=False (never an exception) on a
         non-finite input or a failed solve.
 
-        `landing_positions_yaw` (optional, (4, 3), relative to the CoM in the yaw frame): where
-        the legs that are in swing now will land; their planned forces after touch-down act
-        there. Without it (and for legs in stance now) the current foot positions are used.
+        Every leg pushes from its current foot position (relative to the CoM, yaw frame) over
+        the whole horizon, also a leg that is in swing now and lands inside it.
         """
         t0 = time.perf_counter()
         p = self.params
@@ -389,14 +381,6 @@ class ConvexMPC:
             raise ConfigError(f"foot_positions_yaw must have shape (4, 3), got {feet.shape}")
         if schedule.shape != (h, NUM_LEGS):
             raise ConfigError(f"contact_schedule must have shape ({h}, 4), got {schedule.shape}")
-        if landing_positions_yaw is None:
-            landing = feet
-        else:
-            landing = np.asarray(landing_positions_yaw, dtype=np.float64)
-            if landing.shape != (NUM_LEGS, 3):
-                raise ConfigError(
-                    f"landing_positions_yaw must have shape (4, 3), got {landing.shape}"
-                )
         x0 = np.empty(STATE_DIM)
         try:
             x0[0] = state.roll_rad
@@ -419,7 +403,6 @@ class ConvexMPC:
             and np.isfinite(des_v).all()
             and np.isfinite(des).all()
             and np.isfinite(feet).all()
-            and np.isfinite(landing).all()
         ):
             return self._failure("non-finite input", t0)
         if abs(state.pitch_rad) > 1.4:
@@ -451,11 +434,8 @@ class ConvexMPC:
         tp = math.tan(pitch)
         rot = rotation_roll_pitch(roll, pitch)
         inv_inertia_yaw = (rot * self._inv_inertia_body) @ rot.T
-        # Angular acceleration per unit force (m*g units): I_w^-1 [r_i]x for each lever arm
-        # (the four current feet, then the four landing positions).
-        r = self._lever_arms
-        r[:NUM_LEGS] = feet
-        r[NUM_LEGS:] = landing
+        # Angular acceleration per unit force (m*g units): I_w^-1 [r_i]x for each lever arm.
+        r = feet
         skew = self._skew
         skew[:, 0, 1] = -r[:, 2]
         skew[:, 0, 2] = r[:, 1]
@@ -471,7 +451,7 @@ class ConvexMPC:
         pos_rows[0] = acc[0] / cp
         pos_rows[1] = acc[1]
         pos_rows[2] = tp * acc[0] + acc[2]
-        g_pos = (pos_rows.T * self._w_pos) @ pos_rows  # (24, 24)
+        g_pos = (pos_rows.T * self._w_pos) @ pos_rows  # (12, 12)
         g_vel = (acc.T * self._w_vel) @ acc
 
         # Free response (zero forces) minus the desired trajectory at the end of each step.
