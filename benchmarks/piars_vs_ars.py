@@ -73,6 +73,8 @@ def run_one(root: Path, task: str, algo: str, seed: int, args: argparse.Namespac
                  f"ars.num_directions={args.directions}", f"ars.top_directions={args.top}",
                  f"eval.every={args.eval_every}", f"eval.episodes={args.eval_episodes}",
                  "eval.fixed_episodes=true", "eval.at_start=true"]
+    if args.eval_seed is not None:
+        overrides.append(f"eval.seed={args.eval_seed}")
     if args.step_size is not None:
         overrides.append(f"ars.step_size={args.step_size}")
     if args.noise_std is not None:
@@ -183,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--top", type=int, default=2)
     p.add_argument("--eval-every", type=int, default=4)
     p.add_argument("--eval-episodes", type=int, default=5)
+    p.add_argument("--eval-seed", type=int, default=None,
+                   help="one set of evaluation courses for every run (default: each run's seed)")
     p.add_argument("--algos", nargs="+", choices=sorted(PRESETS), default=list(PRESETS))
     p.add_argument("--step-size", type=float, default=None, help="default: the presets' 0.02")
     p.add_argument("--noise-std", type=float, default=None, help="default: the presets' 0.02")

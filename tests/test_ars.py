@@ -279,3 +279,11 @@ def test_fixed_evaluation_episodes_replay_the_same_seeds():
         assert len(set(fixed.evaluation_seeds(2))) == 3
     with Runner(_small("eval.episodes=3")) as redrawn:
         assert not set(redrawn.evaluation_seeds(2)) & set(redrawn.evaluation_seeds(7))
+
+
+def test_an_evaluation_seed_gives_runs_of_other_seeds_the_same_courses():
+    shared = ("eval.episodes=3", "eval.fixed_episodes=true", "eval.seed=1000")
+    with Runner(_small("seed=0", *shared)) as a, Runner(_small("seed=1", *shared)) as b:
+        assert a.evaluation_seeds(2) == b.evaluation_seeds(5)
+    with Runner(_small("seed=0", *shared[:2])) as own, Runner(_small("seed=1", *shared[:2])) as other:
+        assert not set(own.evaluation_seeds(2)) & set(other.evaluation_seeds(2))

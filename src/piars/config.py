@@ -68,6 +68,10 @@ class EvalConfig:
     # True: every evaluation replays the same episode seeds (the same courses), so the steps of
     # a learning curve show the policy changing rather than the terrain being redrawn.
     fixed_episodes: bool = False
+    # The seed the evaluation courses derive from; None: the run's seed. One value shared by
+    # several runs gives them all the same courses (a campaign's seeds and algorithms, and the
+    # oracle's and action 0's lines on the plots).
+    seed: int | None = None
     # True: evaluate the initial policy before the first iteration (a row at iteration 0,
     # episode 0), so a learning curve starts where the policy started.
     at_start: bool = False

@@ -102,9 +102,10 @@ class Runner:
         """The environment seeds of the evaluation at `iteration` (the same every time with
         ``eval.fixed_episodes``)."""
         e = self.cfg.eval
+        seed = self.cfg.seed if e.seed is None else e.seed
         if e.fixed_episodes:
-            return [derive_seed(self.cfg.seed, STREAM_EVAL, k) for k in range(e.episodes)]
-        return [derive_seed(self.cfg.seed, STREAM_EVAL, iteration, k) for k in range(e.episodes)]
+            return [derive_seed(seed, STREAM_EVAL, k) for k in range(e.episodes)]
+        return [derive_seed(seed, STREAM_EVAL, iteration, k) for k in range(e.episodes)]
 
     def evaluate(self, iteration: int) -> tuple[float, float, int, float]:
         """(mean return, std, steps, success rate) of the unperturbed policy on the seeds of
