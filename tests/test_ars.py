@@ -285,5 +285,7 @@ def test_an_evaluation_seed_gives_runs_of_other_seeds_the_same_courses():
     shared = ("eval.episodes=3", "eval.fixed_episodes=true", "eval.seed=1000")
     with Runner(_small("seed=0", *shared)) as a, Runner(_small("seed=1", *shared)) as b:
         assert a.evaluation_seeds(2) == b.evaluation_seeds(5)
-    with Runner(_small("seed=0", *shared[:2])) as own, Runner(_small("seed=1", *shared[:2])) as other:
+    own_courses = shared[:2]
+    with Runner(_small("seed=0", *own_courses)) as own, \
+            Runner(_small("seed=1", *own_courses)) as other:
         assert not set(own.evaluation_seeds(2)) & set(other.evaluation_seeds(2))
