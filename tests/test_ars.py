@@ -289,3 +289,15 @@ def test_an_evaluation_seed_gives_runs_of_other_seeds_the_same_courses():
     with Runner(_small("seed=0", *own_courses)) as own, \
             Runner(_small("seed=1", *own_courses)) as other:
         assert not set(own.evaluation_seeds(2)) & set(other.evaluation_seeds(2))
+
+
+def test_evaluation_episodes_can_run_longer_than_training_episodes():
+    # HalfCheetah never terminates early, so an episode lasts exactly its horizon.
+    with Runner(_small("eval.episodes=2", "eval.max_episode_steps=33")) as runner:
+        row = runner.iterate()
+        assert row["env_steps"] == 8 * 20  # 4 antithetic pairs of 20-step training episodes
+        assert [e.steps for e in runner.algorithm.evaluate([1, 2])] == [33, 33]
+    with Runner(_small("eval.episodes=1")) as runner:
+        assert [e.steps for e in runner.algorithm.evaluate([1])] == [20]
+    with pytest.raises(ConfigError, match="eval.max_episode_steps"):
+        _small("eval.max_episode_steps=0")

@@ -314,3 +314,12 @@ def test_sac_learns_pendulum():
     assert summary.env_steps == 3200
     assert before < -1000
     assert after > before + 500, (before, after)
+
+
+def test_sac_evaluates_at_the_evaluation_horizon():
+    cfg = load_config(None, None, [
+        "algo=sac", "env.id=Pendulum-v1", "env.max_episode_steps=10", "sac.encoder=identity",
+        "sac.steps_per_iteration=10", "sac.learning_starts=5", "sac.batch_size=4",
+        "eval.episodes=1", "eval.max_episode_steps=17", "train.progress=false"])
+    with Runner(cfg) as runner:
+        assert [e.steps for e in runner.algorithm.evaluate([3])] == [17]

@@ -72,6 +72,10 @@ class EvalConfig:
     # several runs gives them all the same courses (a campaign's seeds and algorithms, and the
     # oracle's and action 0's lines on the plots).
     seed: int | None = None
+    # The evaluation episodes' horizon in policy steps; None: env.max_episode_steps. Longer
+    # than the training horizon lets a curve show courses crossed that a short training
+    # episode cannot reach (12 uneven stones take the oracle about 29 s).
+    max_episode_steps: int | None = None
     # True: evaluate the initial policy before the first iteration (a row at iteration 0,
     # episode 0), so a learning curve starts where the policy started.
     at_start: bool = False
@@ -552,6 +556,8 @@ def validate(cfg: Config, check_env: bool = True) -> None:
     _positive("ars.adam_eps", a.adam_eps)
     _positive("env.max_episode_steps", cfg.env.max_episode_steps)
     _positive("eval.every", cfg.eval.every)
+    if cfg.eval.max_episode_steps is not None:
+        _positive("eval.max_episode_steps", cfg.eval.max_episode_steps)
     if cfg.eval.episodes < 0:
         raise ConfigError(f"eval.episodes={cfg.eval.episodes} must be 0 or more")
     if cfg.backend.workers is not None:

@@ -176,7 +176,9 @@ class SAC:
         """One episode of the deterministic policy per seed."""
         if self.eval_env is None:
             c = self.config.env
-            self.eval_env = make_env(c.id, c.kwargs, c.max_episode_steps)
+            horizon = self.config.eval.max_episode_steps
+            self.eval_env = make_env(c.id, c.kwargs,
+                                     c.max_episode_steps if horizon is None else horizon)
         episodes = []
         for seed in env_seeds:
             raw, _ = self.eval_env.reset(seed=seed)

@@ -68,7 +68,7 @@ class ParameterSearch:
         self.worker_spec = WorkerSpec(
             c.env.id, dict(c.env.kwargs), c.env.max_episode_steps, worker_policy[0],
             dict(worker_policy[1]), None if searched is None else tuple(searched),
-            a.noise_table_size, self.noise_seed, c.seed)
+            a.noise_table_size, self.noise_seed, c.seed, c.eval.max_episode_steps)
         self._owns_backend = backend is None
         self.backend = backend
 

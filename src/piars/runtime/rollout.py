@@ -44,6 +44,8 @@ class WorkerSpec:
     noise_table_size: int
     noise_seed: int
     run_seed: int
+    # Horizon of the evaluation rollouts (train=False); None: max_episode_steps.
+    eval_max_episode_steps: int | None = None
 
 
 @dataclass(frozen=True)
@@ -123,6 +125,15 @@ class RolloutWorker:
         self.noise.check_dim(self.flat.size)
         self.act = actor_for(self.policy)
         self.broadcast: Broadcast | None = None
+        self._eval_env: gym.Env | None = None  # built at the first evaluation of its horizon
+
+    def _env_for(self, spec: RolloutSpec) -> gym.Env:
+        horizon = self.spec.eval_max_episode_steps
+        if spec.train or horizon is None or horizon == self.spec.max_episode_steps:
+            return self.env
+        if self._eval_env is None:
+            self._eval_env = make_env(self.spec.env_id, self.spec.env_kwargs, horizon)
+        return self._eval_env
 
     def set_broadcast(self, broadcast: Broadcast) -> None:
         load_policy_state(self.policy, broadcast.policy_state)
@@ -145,7 +156,8 @@ class RolloutWorker:
         collector = MomentsCollector() if spec.train and normalize is not None else None
         shift = b.reward_shift if spec.train else 0.0
 
-        obs, _ = self.env.reset(seed=spec.env_seed)
+        env = self._env_for(spec)
+        obs, _ = env.reset(seed=spec.env_seed)
         observations, actions, rewards, terminals = [obs], [], [], []
         total = raw = 0.0
         steps = 0
@@ -154,7 +166,7 @@ class RolloutWorker:
             if collector is not None:
                 collector.add(obs)
             action = self.act(normalize(obs) if normalize is not None else obs)
-            obs, reward, terminated, truncated, info = self.env.step(action)
+            obs, reward, terminated, truncated, info = env.step(action)
             reward = float(reward)
             raw += reward
             total += reward - shift
@@ -179,3 +191,5 @@ class RolloutWorker:
 
     def close(self) -> None:
         self.env.close()
+        if self._eval_env is not None:
+            self._eval_env.close()
