@@ -10,7 +10,8 @@ import pytest
 import yaml
 
 from piars.cli import main
-from piars.experiment.compare import aggregate, read_run_curve
+from piars.errors import ConfigError
+from piars.experiment.compare import aggregate, parse_references, read_run_curve
 from piars.experiment.sweep import draw_trials
 
 TINY = ["env.id=Pendulum-v1", "env.max_episode_steps=30", "ars.num_directions=2",
@@ -88,3 +89,16 @@ def test_plot_command_writes_png_svg_and_json(tmp_path, capsys):
         assert out.with_suffix(suffix).stat().st_size > 0
     assert "ars: n=3" in capsys.readouterr().out
     assert main(["plot", str(tmp_path / "missing")]) == 2
+
+
+def test_reference_lines_are_labelled_and_checked(tmp_path):
+    assert parse_references(["1.5", "action 0=0.4", "oracle=3"]) == [
+        ("oracle", 1.5), ("action 0", 0.4), ("oracle", 3.0)]
+    with pytest.raises(ConfigError, match="--reference 'oracle=fast'"):
+        parse_references(["oracle=fast"])
+    runs = [_fake_run(tmp_path / f"r{i}", "ars", [0, 10], [0.0, float(i)]) for i in range(2)]
+    out = tmp_path / "cmp.png"
+    assert main(["plot", *map(str, runs), "--out", str(out), "--reference", "oracle=3.1",
+                 "--reference", "action0=0.7"]) == 0
+    svg = out.with_suffix(".svg").read_text()
+    assert "oracle" in svg and "action0" in svg

@@ -106,16 +106,30 @@ def _finite_or_none(values: np.ndarray) -> list[float | None]:
     return [float(v) if math.isfinite(v) else None for v in values]
 
 
+def parse_references(values: list[str] | None, default_label: str = "oracle"
+                     ) -> list[tuple[str, float]]:
+    """``--reference`` values, each ``VALUE`` (labelled `default_label`) or ``LABEL=VALUE``."""
+    references = []
+    for text in values or []:
+        label, _, number = text.rpartition("=") if "=" in text else (default_label, "", text)
+        try:
+            references.append((label, float(number)))
+        except ValueError:
+            raise ConfigError(f"--reference {text!r}: expected a number or LABEL=NUMBER, "
+                              "for example oracle=3.1") from None
+    return references
+
+
 def plot_comparison(summary: dict, out_path: Path, title: str | None = None,
-                    reference: float | None = None, reference_label: str = "oracle") -> list[Path]:
+                    references: list[tuple[str, float]] | None = None) -> list[Path]:
     fig = Figure(figsize=(7, 4.2), dpi=120)  # no pyplot: no global backend or registry
     ax = fig.subplots()
     for name, g in summary.items():
         x, m, s = (np.asarray(g[k]) for k in ("episodes", "mean", "stderr"))
         (line,) = ax.plot(x, m, lw=1.6, label=f"{name} (n={g['runs']})")
         ax.fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.2)
-    if reference is not None:
-        ax.axhline(reference, color="k", ls="--", lw=1.0, label=reference_label)
+    for (label, value), style in zip(references or [], ("--", ":", "-.", (0, (5, 1))) * 4):
+        ax.axhline(value, color="k", ls=style, lw=1.0, label=label)
     ax.set_xlabel("training episodes")
     ax.set_ylabel("evaluation return (mean +- s.e.)")
     if title:
@@ -142,17 +156,19 @@ def register_plot(subparsers: argparse._SubParsersAction) -> None:
                    "are written beside it)")
     p.add_argument("--group-by", default="algo", help="config field that names a curve")
     p.add_argument("--title", default=None)
-    p.add_argument("--reference", type=float, default=None,
-                   help="a horizontal reference line, e.g. the oracle's mean return")
-    p.add_argument("--reference-label", default="oracle")
+    p.add_argument("--reference", action="append", metavar="[LABEL=]VALUE",
+                   help="a horizontal reference line, e.g. oracle=3.1 (the scripted oracle's "
+                        "mean return on the evaluation courses); repeat for several")
+    p.add_argument("--reference-label", default="oracle",
+                   help="label of a --reference given without one")
     p.set_defaults(func=cmd_plot)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
     curves = [read_run_curve(Path(d), args.group_by) for d in args.run_dirs]
     summary = aggregate(curves)
-    written = plot_comparison(summary, Path(args.out), args.title, args.reference,
-                              args.reference_label)
+    references = parse_references(args.reference, args.reference_label)
+    written = plot_comparison(summary, Path(args.out), args.title, references)
     json_path = Path(args.out).with_suffix(".json")
     json_path.write_text(json.dumps(summary, indent=1) + "\n")
     for name, g in summary.items():
