@@ -259,7 +259,7 @@ def test_evaluation_at_start_logs_the_initial_policy_and_changes_no_parameter(tm
         cfg = _small("backend.name=serial", "train.max_iterations=2", "eval.every=1",
                      f"eval.at_start={str(at_start).lower()}")
         with Runner(cfg, tmp_path / f"run-{at_start}") as runner:
-            initial = runner.evaluate(0)[0]
+            initial = runner.evaluate(0).return_mean
             runner.train()
             runs[at_start] = runner.algorithm.theta.copy()
         with open(tmp_path / f"run-{at_start}" / "metrics.csv") as f:

@@ -308,9 +308,9 @@ def test_sac_learns_pendulum():
         "sac.batch_size=64", "policy.kwargs.normalize_observations=false", "eval.episodes=4",
         "eval.every=100", "train.max_iterations=8", "train.progress=false"])
     with Runner(cfg) as runner:
-        before = runner.evaluate(0)[0]
+        before = runner.evaluate(0).return_mean
         summary = runner.train()
-        after = runner.evaluate(0)[0]
+        after = runner.evaluate(0).return_mean
     assert summary.env_steps == 3200
     assert before < -1000
     assert after > before + 500, (before, after)

@@ -35,7 +35,7 @@ class EvenSeedsSucceed(gym.Env):
         self._t += 1
         done = self._t >= 3
         return (np.zeros(2, np.float32), 1.0, done, False,
-                {"success": bool(done and self._succeeds)})
+                {"success": bool(done and self._succeeds), "distance_travelled_m": 0.5 * self._t})
 
 
 if ENV_ID not in gym.registry:
@@ -62,6 +62,7 @@ def test_ars_evaluations_log_the_success_rate(tmp_path):
     rows = read_metrics(tmp_path / "metrics.csv")
     assert [r["eval_success_rate"] for r in rows] == pytest.approx(expected)
     assert 0.0 < expected[0] < 1.0  # the seeds are mixed, so the check can fail
+    assert [r["eval_distance_mean_m"] for r in rows] == pytest.approx([1.5, 1.5])
     # `piars eval` of the same run folder: the table and eval.json.
     summary = evaluate_run(tmp_path, episodes=6, seed=0)
     rate = _even_share(episode_seeds(0, 6))
@@ -85,10 +86,10 @@ def test_sac_evaluations_report_the_success_rate():
         "policy.kwargs.normalize_observations=false", "eval.episodes=8",
         "train.progress=false"])
     with Runner(cfg) as runner:
-        mean, _, steps, rate = runner.evaluate(3)
+        stats = runner.evaluate(3)
         seeds = runner.evaluation_seeds(3)
-    assert mean == pytest.approx(3.0) and steps == 24
-    assert rate == pytest.approx(_even_share(seeds))
+    assert stats.return_mean == pytest.approx(3.0) and stats.steps == 24
+    assert stats.success_rate == pytest.approx(_even_share(seeds))
 
 
 def _fake_run(path, algo, episodes, returns, successes=None):

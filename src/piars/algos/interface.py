@@ -49,6 +49,8 @@ class EvalEpisode:
     # The env's info["success"] at the end (course crossed, goal reached); None where the env
     # reports no success signal.
     success: bool | None = None
+    # The env's info["distance_travelled_m"] at the end; None where the env reports none.
+    distance_m: float | None = None
 
 
 class Algorithm(Protocol):

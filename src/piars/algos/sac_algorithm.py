@@ -191,9 +191,10 @@ class SAC:
                 steps += 1
                 if terminated or truncated:
                     break
-            success = info.get("success")
+            success, distance = info.get("success"), info.get("distance_travelled_m")
             episodes.append(EvalEpisode(seed, total, steps,
-                                        None if success is None else bool(success)))
+                                        None if success is None else bool(success),
+                                        None if distance is None else float(distance)))
         return episodes
 
     # ------------------------------------------------------------ state

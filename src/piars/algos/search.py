@@ -117,7 +117,7 @@ class ParameterSearch:
 
     def evaluate(self, env_seeds: Sequence[int]) -> list[EvalEpisode]:
         specs = [RolloutSpec(k, 0, -1, seed, train=False) for k, seed in enumerate(env_seeds)]
-        return [EvalEpisode(r.spec.env_seed, r.raw_return, r.steps, r.success)
+        return [EvalEpisode(r.spec.env_seed, r.raw_return, r.steps, r.success, r.distance_m)
                 for r in self.run(specs)]
 
     # ------------------------------------------------------------ state

@@ -128,8 +128,9 @@ def plot_comparison(summary: dict, out_path: Path, title: str | None = None,
         x, m, s = (np.asarray(g[k]) for k in ("episodes", "mean", "stderr"))
         (line,) = ax.plot(x, m, lw=1.6, label=f"{name} (n={g['runs']})")
         ax.fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.2)
-    for (label, value), style in zip(references or [], ("--", ":", "-.", (0, (5, 1))) * 4):
-        ax.axhline(value, color="k", ls=style, lw=1.0, label=label)
+    styles = ("--", ":", "-.", (0, (5, 1)))
+    for i, (label, value) in enumerate(references or []):
+        ax.axhline(value, color="k", ls=styles[i % len(styles)], lw=1.0, label=label)
     ax.set_xlabel("training episodes")
     ax.set_ylabel("evaluation return (mean +- s.e.)")
     if title:

@@ -44,6 +44,18 @@ from piars.runtime.rollout import success_rate
 DISK_FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
 
+@dataclass(frozen=True)
+class EvalStats:
+    """One evaluation of the unperturbed policy: NaN success rate or distance where the env
+    reports none."""
+
+    return_mean: float
+    return_std: float
+    steps: int
+    success_rate: float  # course crossed, goal reached
+    distance_mean_m: float  # info["distance_travelled_m"] at the end of the episodes
+
+
 @dataclass
 class TrainSummary:
     iterations: int
@@ -107,13 +119,15 @@ class Runner:
             return [derive_seed(seed, STREAM_EVAL, k) for k in range(e.episodes)]
         return [derive_seed(seed, STREAM_EVAL, iteration, k) for k in range(e.episodes)]
 
-    def evaluate(self, iteration: int) -> tuple[float, float, int, float]:
-        """(mean return, std, steps, success rate) of the unperturbed policy on the seeds of
-        `iteration`; the success rate is NaN for an env without a success signal."""
+    def evaluate(self, iteration: int) -> EvalStats:
+        """The unperturbed policy on the seeds of `iteration`."""
         episodes = self.algorithm.evaluate(self.evaluation_seeds(iteration))
         returns = np.array([e.episode_return for e in episodes])
-        return (float(returns.mean()), float(returns.std()), sum(e.steps for e in episodes),
-                success_rate([e.success for e in episodes]))
+        distances = [e.distance_m for e in episodes if e.distance_m is not None]
+        return EvalStats(float(returns.mean()), float(returns.std()),
+                         sum(e.steps for e in episodes),
+                         success_rate([e.success for e in episodes]),
+                         float(np.mean(distances)) if distances else math.nan)
 
     def _evaluate_if_due(self, iteration: int, row: dict[str, float]) -> float:
         """Every ``eval.every`` iterations: evaluate, add it to `row`, note a reached target.
@@ -123,10 +137,12 @@ class Runner:
         if not (self.cfg.eval.episodes > 0 and iteration % self.cfg.eval.every == 0):
             return 0.0
         start = time.perf_counter()
-        mean, std, _, success = self.evaluate(iteration)
+        stats = self.evaluate(iteration)
+        mean = stats.return_mean
         self.last_eval_return = mean
-        row["eval_return_mean"], row["eval_return_std"] = mean, std
-        row["eval_success_rate"] = success  # course crossed / goal reached
+        row["eval_return_mean"], row["eval_return_std"] = mean, stats.return_std
+        row["eval_success_rate"] = stats.success_rate  # course crossed / goal reached
+        row["eval_distance_mean_m"] = stats.distance_mean_m
         target = self.cfg.train.target_eval_return
         if target is not None and self.reached_target_at is None and mean >= target:
             self.reached_target_at = self.episodes

@@ -92,6 +92,7 @@ class RolloutResult:
     # The env's info["success"] at the episode's end (course crossed, goal reached); None
     # where the env reports no success (the MuJoCo benchmarks).
     success: bool | None = None
+    distance_m: float | None = None  # info["distance_travelled_m"] at the end, where reported
 
 
 def success_rate(flags: Sequence[bool | None]) -> float:
@@ -184,10 +185,11 @@ class RolloutWorker:
             trajectory = Trajectory(_stack(observations), np.stack(actions),
                                     np.asarray(rewards, np.float64),
                                     np.asarray(terminals, bool), bool(truncated))
-        success = info.get("success")
+        success, distance = info.get("success"), info.get("distance_travelled_m")
         return RolloutResult(spec, total, raw, steps,
                              collector.moments() if collector is not None else None, trajectory,
-                             None if success is None else bool(success))
+                             None if success is None else bool(success),
+                             None if distance is None else float(distance))
 
     def close(self) -> None:
         self.env.close()
