@@ -75,6 +75,7 @@ def run_one(root: Path, task: str, algo: str, seed: int, args: argparse.Namespac
                  "eval.fixed_episodes=true", "eval.at_start=true"]
     if args.eval_seed is not None:
         overrides.append(f"eval.seed={args.eval_seed}")
+    overrides += list(getattr(args, "extra_overrides", None) or [])
     if args.step_size is not None:
         overrides.append(f"ars.step_size={args.step_size}")
     if args.noise_std is not None:
@@ -185,6 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--top", type=int, default=2)
     p.add_argument("--eval-every", type=int, default=4)
     p.add_argument("--eval-episodes", type=int, default=5)
+    p.add_argument("--set", dest="extra_overrides", action="append", metavar="KEY=VALUE",
+                   help="a further config override for every run (repeatable)")
     p.add_argument("--eval-seed", type=int, default=None,
                    help="one set of evaluation courses for every run (default: each run's seed)")
     p.add_argument("--algos", nargs="+", choices=sorted(PRESETS), default=list(PRESETS))

@@ -131,7 +131,7 @@ INDOOR = "env.id=piars/IndoorNavigation-v0"
 
 @pytest.mark.parametrize("preset", ["piars_quick", "piars_paper", "piars_demo"])
 def test_pi_k_follows_the_task_unless_set(preset):
-    # SPEC section 2: k = 30 on indoor navigation, 5 on every other task.
+    # The paper (Appendix A.1): k = 30 on indoor navigation, 5 on every other task.
     assert load_config(preset, overrides=[INDOOR]).pi.k == 30
     assert load_config(preset).pi.k == 5  # uneven stepping stones
     for env_id in ("piars/QuincuncialPiles-v0", "piars/MovingPlatforms-v0"):

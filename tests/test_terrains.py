@@ -90,7 +90,7 @@ def _neighbour_steps_m(config, seeds):
 
 
 def test_easy_stepping_stones_change_height_less_than_the_default():
-    # SPEC 3: "an easier version of uneven stepping stones where stone heights change less".
+    # The paper: "an easier version of uneven stepping stones where stone heights change less".
     easy = _neighbour_steps_m(stones.EASY_STEPPING_STONES, range(100))
     default = _neighbour_steps_m(stones.UNEVEN_STEPPING_STONES, range(100))
     assert len(easy) == len(default)  # the same number of stones, only the heights differ

@@ -421,7 +421,8 @@ def parse_config(data: dict[str, Any]) -> Config:
     return cfg
 
 
-# The PI horizon k per task (paper Appendix A.1; SPEC section 2).
+# The PI horizon k per task (paper Appendix A.1): 30 on indoor navigation, whose task needs a
+# longer planning horizon, 5 on every other task.
 INDOOR_NAVIGATION_PI_K = 30
 DEFAULT_PI_K = 5
 

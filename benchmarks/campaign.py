@@ -1,0 +1,265 @@
+"""The learning campaign (issue 18): PI-ARS against end-to-end ARS, with the same network.
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/campaign.py --task UnevenSteppingStones \
+        --seeds 0 1 2 --episodes 5000 --directions 4 --top 2 --step-size 0.005 \
+        --root runs/campaign --figures docs/figures --json docs/results/campaign.json
+
+Steps, each resumable and each skipped when its output is already there:
+1. Training: every (algorithm, seed) with `benchmarks/piars_vs_ars.py`'s `run_one` (the quick
+   presets, the serial backend, one process per lane). Every at most 250 training episodes the
+   unperturbed policy is evaluated on the same `--eval-episodes` courses of `--eval-seed` for
+   every run, at the task's full time limit (`eval.max_episode_steps`), so a curve can show a
+   course crossed that the 10-s training episodes cannot reach.
+2. Final evaluation: each run's last policy on `--final-episodes` more courses (`piars eval`'s
+   seeds of `--final-seed`, another seed stream), written to `RUN/final_eval.json`.
+3. References: the scripted oracle and action 0 on both sets of courses (stone courses only:
+   the oracle reads the true terrain), `ROOT/<task>-references.json`.
+4. The figure (`piars plot`, with the oracle's and action 0's lines) and the task's entries of
+   the `--json` file: per run, and PI-ARS minus ARS seed by seed.
+The script checks that no evaluation course is also a training course.
+
+A run folder holds what a run needs to be resumed or extended; `--episodes` can grow.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+BENCHMARKS = Path(__file__).resolve().parent
+sys.path.insert(0, str(BENCHMARKS))
+
+from piars.runtime.threads import limit_threads  # noqa: E402
+
+limit_threads()
+
+import numpy as np  # noqa: E402
+
+import piars_vs_ars  # noqa: E402
+from piars.config import read_yaml  # noqa: E402
+from piars.envs.oracle import SteppingStoneOracle  # noqa: E402
+from piars.experiment.evaluate import episode_seeds, evaluate_run  # noqa: E402
+from piars.experiment.logger import read_metrics  # noqa: E402
+from piars.runtime.noise import STREAM_ENV, STREAM_EVAL, derive_seed  # noqa: E402
+from piars.runtime.rollout import make_env  # noqa: E402
+
+ALGOS = ("piars", "ars_e2e")
+MAX_EPISODES_BETWEEN_EVALUATIONS = 250
+STONE_COURSES = ("UnevenSteppingStones", "EasySteppingStones", "FourStoneCourse",
+                 "QuincuncialPiles")
+
+
+def evaluation_seeds(eval_seed: int, episodes: int) -> list[int]:
+    """The training-time evaluation courses (`Runner.evaluation_seeds` with fixed episodes)."""
+    return [derive_seed(eval_seed, STREAM_EVAL, k) for k in range(episodes)]
+
+
+def check_disjoint(args: argparse.Namespace, training_episodes: int) -> None:
+    """No evaluation course is a training course of any run (the seeds are 32-bit hashes, so a
+    clash is unlikely, and this makes sure)."""
+    per_iteration = 2 * args.directions
+    iterations = math.ceil(training_episodes / per_iteration)
+    evaluation = set(evaluation_seeds(args.eval_seed, args.eval_episodes))
+    evaluation |= set(episode_seeds(args.final_seed, args.final_episodes))
+    for seed in args.seeds:
+        training = {derive_seed(seed, STREAM_ENV, it, i)
+                    for it in range(1, iterations + 1) for i in range(args.directions)}
+        if clash := training & evaluation:
+            raise SystemExit(f"run seed {seed}: evaluation courses {sorted(clash)} are also "
+                             "training courses; pick another --eval-seed or --final-seed")
+
+
+def horizon_steps(task: str) -> int:
+    """The task's full time limit in policy steps (its registered max_episode_steps)."""
+    env = make_env(f"piars/{task}-v0", {"cameras": False}, None)
+    try:
+        return int(env.spec.max_episode_steps)
+    finally:
+        env.close()
+
+
+def run_policy(task: str, policy: str, seeds: list[int], engine: str) -> dict:
+    """The scripted oracle or action 0 on `seeds` at the full time limit, cameras off."""
+    env = make_env(f"piars/{task}-v0", {"engine": engine, "cameras": False}, None)
+    oracle = SteppingStoneOracle()
+    returns, distances, successes = [], [], []
+    try:
+        for seed in seeds:
+            env.reset(seed=seed)
+            total = 0.0
+            while True:
+                action = oracle.act(env) if policy == "oracle" else np.zeros(env.action_space.shape)
+                _, reward, terminated, truncated, info = env.step(action)
+                total += float(reward)
+                if terminated or truncated:
+                    break
+            returns.append(total)
+            distances.append(float(info["distance_travelled_m"]))
+            successes.append(bool(info["success"]))
+    finally:
+        env.close()
+    return {"return_mean": statistics.mean(returns), "distance_mean_m": statistics.mean(distances),
+            "success_rate": statistics.mean(successes), "episodes": len(seeds)}
+
+
+def references(args: argparse.Namespace, root: Path) -> dict:
+    path = root / f"{args.task}-references.json"
+    if path.is_file():
+        return json.loads(path.read_text())
+    out = {}
+    if args.task in STONE_COURSES:
+        courses = {"training_time": evaluation_seeds(args.eval_seed, args.eval_episodes),
+                   "final": episode_seeds(args.final_seed, args.final_episodes)}
+        for policy in ("oracle", "action0"):
+            out[policy] = {name: run_policy(args.task, policy, seeds, args.engine)
+                           for name, seeds in courses.items()}
+            print(f"{args.task} {policy}: {out[policy]}", flush=True)
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    return out
+
+
+def final_evaluation(run_dir: Path, args: argparse.Namespace, time_limit_s: float) -> dict:
+    path = run_dir / "final_eval.json"
+    if path.is_file():
+        found = json.loads(path.read_text())
+        if found["iteration"] == _last_iteration(run_dir) and found["episodes"] == \
+                args.final_episodes and found["seed"] == args.final_seed:
+            return found
+    summary = evaluate_run(run_dir, episodes=args.final_episodes, seed=args.final_seed,
+                           time_limit_s=time_limit_s, write=False)
+    found = {"iteration": summary.iteration, "episodes": summary.episodes,
+             "seed": summary.seed, "success_rate": summary.success_rate,
+             "distance_mean_m": summary.distance_mean_m, "return_mean": summary.return_mean,
+             "termination_counts": summary.termination_counts}
+    path.write_text(json.dumps(found, indent=1) + "\n")
+    return found
+
+
+def _last_iteration(run_dir: Path) -> int:
+    return int(read_metrics(run_dir / "metrics.csv")[-1]["iteration"])
+
+
+def core_hours(run_dir: Path) -> float:
+    """Training wall time of one single-process run (one core), from its metrics."""
+    return float(read_metrics(run_dir / "metrics.csv")[-1]["wall_s"]) / 3600.0
+
+
+def _mean_se(values: list[float]) -> tuple[float, float]:
+    se = statistics.stdev(values) / math.sqrt(len(values)) if len(values) > 1 else math.nan
+    return statistics.mean(values), se
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--task", default="UnevenSteppingStones")
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    p.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS))
+    p.add_argument("--episodes", type=int, default=5000, help="training episodes per run")
+    p.add_argument("--directions", type=int, default=4)
+    p.add_argument("--top", type=int, default=2)
+    p.add_argument("--step-size", type=float, default=0.005)
+    p.add_argument("--noise-std", type=float, default=0.02)
+    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--eval-seed", type=int, default=1000)
+    p.add_argument("--final-episodes", type=int, default=50)
+    p.add_argument("--final-seed", type=int, default=2000)
+    p.add_argument("--engine", default="mujoco")
+    p.add_argument("--lanes", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--root", type=Path, default=Path("runs/campaign"))
+    p.add_argument("--figures", type=Path, default=Path("docs/figures"))
+    p.add_argument("--json", type=Path, default=Path("docs/results/campaign.json"))
+    p.add_argument("--train-only", action="store_true", help="stop after step 1")
+    args = p.parse_args(argv)
+    args.root.mkdir(parents=True, exist_ok=True)
+    check_disjoint(args, args.episodes)
+
+    horizon = horizon_steps(args.task)
+    control_dt_s = 0.05  # the tasks' policy step
+    every = max(1, MAX_EPISODES_BETWEEN_EVALUATIONS // (2 * args.directions))
+    train_args = argparse.Namespace(
+        directions=args.directions, top=args.top, eval_every=every,
+        eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, step_size=args.step_size,
+        noise_std=args.noise_std, episodes=args.episodes,
+        extra_overrides=[f"eval.max_episode_steps={horizon}", f"env.kwargs.engine={args.engine}"])
+    jobs = [(args.task, algo, seed) for seed in args.seeds for algo in args.algos]
+    start = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=args.lanes) as pool:
+        run_dirs = list(pool.map(lambda job: piars_vs_ars.run_one(args.root, *job, train_args),
+                                 jobs))
+    print(f"training done in {time.perf_counter() - start:.0f} s", flush=True)
+    if args.train_only:
+        return 0
+
+    time_limit_s = horizon * control_dt_s
+    with ThreadPoolExecutor(max_workers=args.lanes) as pool:
+        finals = list(pool.map(lambda d: final_evaluation(d, args, time_limit_s), run_dirs))
+    refs = references(args, args.root)
+
+    # the figure, from the run folders
+    args.figures.mkdir(parents=True, exist_ok=True)
+    out = args.figures / f"campaign_{args.task}.png"
+    lines = [f"{name} (training-time courses)={refs[name]['training_time']['return_mean']:.3f}"
+             for name in ("oracle", "action0") if name in refs]
+    subprocess.run([sys.executable, "-m", "piars.cli", "plot", *map(str, run_dirs),
+                    "--out", str(out), "--title",
+                    f"{args.task}: {len(args.seeds)} seeds, {args.directions} directions, "
+                    f"{args.eval_episodes} fixed courses at {time_limit_s:.0f} s",
+                    *(x for line in lines for x in ("--reference", line))], check=True)
+
+    runs = []
+    for (task, algo, seed), run_dir, final in zip(jobs, run_dirs, finals, strict=True):
+        cfg = read_yaml(run_dir / "config.yaml")
+        runs.append({"task": task, "algo": algo, "seed": seed,
+                     "episodes": int(read_metrics(run_dir / "metrics.csv")[-1]["episodes"]),
+                     "directions": cfg["ars"]["num_directions"],
+                     "top": cfg["ars"]["top_directions"],
+                     "step_size": cfg["ars"]["step_size"], "noise_std": cfg["ars"]["noise_std"],
+                     "final_distance_m": final["distance_mean_m"],
+                     "final_success_rate": final["success_rate"],
+                     "final_return": final["return_mean"],
+                     "core_hours": round(core_hours(run_dir), 3), "run_dir": run_dir.name})
+    paired = []
+    by = {(r["algo"], r["seed"]): r for r in runs}
+    seeds = [s for s in args.seeds if ("piars", s) in by and ("ars_e2e", s) in by]
+    if len(seeds) >= 2:
+        diff_d = [by["piars", s]["final_distance_m"] - by["ars_e2e", s]["final_distance_m"]
+                  for s in seeds]
+        diff_s = [by["piars", s]["final_success_rate"] - by["ars_e2e", s]["final_success_rate"]
+                  for s in seeds]
+        (dm, dse), (sm, sse) = _mean_se(diff_d), _mean_se(diff_s)
+        paired.append({"task": args.task, "distance_diff_mean": dm, "distance_diff_se": dse,
+                       "success_diff_mean": sm, "success_diff_se": sse, "seeds": seeds})
+        print(f"PAIRED task={args.task} piars-ars_e2e distance={dm:+.3f} +- {dse:.3f} m "
+              f"success={sm:+.3f} +- {sse:.3f} seeds={len(seeds)}")
+    for r in runs:
+        print(f"RUN task={r['task']} algo={r['algo']} seed={r['seed']} "
+              f"episodes={r['episodes']} final_distance_m={r['final_distance_m']:.3f} "
+              f"final_success_rate={r['final_success_rate']:.2f} core_hours={r['core_hours']:.2f}")
+
+    # merge this task's entries into the JSON file, keeping the other tasks'
+    data = json.loads(args.json.read_text()) if args.json.is_file() else {}
+    data["runs"] = [r for r in data.get("runs", []) if r["task"] != args.task] + runs
+    data["paired"] = [r for r in data.get("paired", []) if r["task"] != args.task] + paired
+    data.setdefault("references", {})[args.task] = refs
+    data.setdefault("settings", {})[args.task] = {
+        "eval_seed": args.eval_seed, "eval_episodes": args.eval_episodes,
+        "eval_every_iterations": every, "final_seed": args.final_seed,
+        "final_episodes": args.final_episodes, "time_limit_s": time_limit_s,
+        "engine": args.engine, "command": " ".join(["python", "benchmarks/campaign.py",
+                                                    *(argv or sys.argv[1:])])}
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(data, indent=1) + "\n")
+    print(f"wrote {args.json} and {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
