@@ -18,7 +18,9 @@ from piars.config import (
     TrainConfig,
 )
 from piars.envs.rendering import chase_view, overhead_view, project_px
+from piars.experiment import pretrained
 from piars.experiment.evaluate import episode_seeds, evaluate_run
+from piars.experiment.pretrained import available, metadata, package_policy
 from piars.experiment.render import LEG_COLORS_RGB, compose_frame, render_run
 from piars.experiment.runner import Runner
 from piars.runtime.rollout import RolloutSpec
@@ -130,3 +132,30 @@ def test_video_camera_projects_its_target_to_the_centre(engine):
             assert x == pytest.approx(80.0, abs=0.5) and y == pytest.approx(60.0, abs=0.5)
     finally:
         world.close()
+
+
+def test_a_packaged_policy_acts_and_evaluates_like_its_run(trained_run, tmp_path, monkeypatch,
+                                                           capsys):
+    run_dir, _ = trained_run
+    root = tmp_path / "pretrained"
+    dest = package_policy(run_dir, "tiny_stones", root=root, info={"measured": "in a test"})
+    (slim,) = (dest / "checkpoints").glob("*.pt")
+    full = sorted((run_dir / "checkpoints").glob("*.pt"))[-1]
+    assert slim.stat().st_size < full.stat().st_size / 2  # no replay, optimiser or PI nets
+    assert available(root) == ["tiny_stones"]
+    assert metadata("tiny_stones", root)["measured"] == "in a test"
+    original = evaluate_run(run_dir, episodes=2, seed=5, write=False)
+    shipped = evaluate_run(dest, episodes=2, seed=5, write=False)
+    assert [r.episode_return for r in shipped.results] == [r.episode_return
+                                                           for r in original.results]
+    monkeypatch.setattr(pretrained, "PRETRAINED_DIR", root)
+    assert main(["eval", "--pretrained", "tiny_stones", "--episodes", "1"]) == 0
+    assert "success rate" in capsys.readouterr().out
+    assert not (dest / "eval.json").exists()  # a shipped policy's folder is not written to
+    assert main(["render", "--pretrained", "tiny_stones", "--seconds", "0.1",
+                 "--out", str(tmp_path / "shipped.gif")]) == 0
+    assert (tmp_path / "shipped.gif").stat().st_size > 0
+    assert main(["eval", "--pretrained", "nope"]) == 2
+    assert "allowed: tiny_stones" in capsys.readouterr().err
+    assert main(["eval", str(run_dir), "--pretrained", "tiny_stones"]) == 2
+    assert "exactly one" in capsys.readouterr().err

@@ -27,6 +27,7 @@ import numpy as np
 from piars.config import check_env_id
 from piars.errors import ConfigError
 from piars.experiment.checkpoint import atomic_write_text
+from piars.experiment.pretrained import resolve_run_dir
 from piars.experiment.run_folder import TrainedPolicy, load_trained_policy
 from piars.nets.policy import observation_shapes
 from piars.runtime.noise import derive_seed
@@ -195,7 +196,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "eval", help="success rate, return and terminations of a run's policy on a task",
         description="Evaluate the latest checkpoint of RUN_DIR; writes RUN_DIR/eval.json "
                     "(eval-<task>.json with --task).")
-    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("run_dir", metavar="RUN_DIR", nargs="?")
+    p.add_argument("--pretrained", metavar="NAME",
+                   help="a policy shipped with piars instead of RUN_DIR (nothing is written)")
     p.add_argument("--task", metavar="ID", help="environment id (default: the training task)")
     p.add_argument("--episodes", type=int, default=10, metavar="N")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seeds the episode seeds")
@@ -205,6 +208,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    summary = evaluate_run(args.run_dir, args.task, args.episodes, args.seed, args.time_limit_s)
+    run_dir, shipped = resolve_run_dir(args.run_dir, args.pretrained)
+    summary = evaluate_run(run_dir, args.task, args.episodes, args.seed, args.time_limit_s,
+                           write=not shipped)
     print(summary.table())
     return 0

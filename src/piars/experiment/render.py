@@ -37,6 +37,7 @@ from piars.envs.rendering import (  # noqa: F401  (re-exported for callers of th
 )
 from piars.errors import ConfigError
 from piars.experiment.evaluate import check_compatible, task_env_args
+from piars.experiment.pretrained import resolve_run_dir
 from piars.experiment.run_folder import load_trained_policy
 from piars.experiment.video import write_video
 from piars.runtime.rollout import make_env
@@ -121,7 +122,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "render", help="a video of a run's policy with its depth images and footholds",
         description="Film one rollout of RUN_DIR's latest policy from a tracking camera, with "
                     "both depth images inset and the commanded footholds drawn.")
-    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("run_dir", metavar="RUN_DIR", nargs="?")
+    p.add_argument("--pretrained", metavar="NAME", help="a policy shipped with piars instead "
+                   "of RUN_DIR (default --out: NAME.mp4 in the current folder)")
     p.add_argument("--out", metavar="PATH",
                    help="video file, .mp4 or .gif (default RUN_DIR/videos/rollout.mp4)")
     p.add_argument("--seconds", type=float, default=10.0, metavar="S")
@@ -131,5 +134,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    print(render_run(args.run_dir, args.out, args.seconds, args.task, args.seed))
+    run_dir, shipped = resolve_run_dir(args.run_dir, args.pretrained)
+    out = args.out if args.out is not None or not shipped else f"{args.pretrained}.mp4"
+    print(render_run(run_dir, out, args.seconds, args.task, args.seed))
     return 0
