@@ -20,7 +20,7 @@ from piars.config import (
 from piars.envs.rendering import chase_view, overhead_view, project_px
 from piars.experiment import pretrained
 from piars.experiment.evaluate import episode_seeds, evaluate_run
-from piars.experiment.pretrained import available, metadata, package_policy
+from piars.experiment.pretrained import available, metadata, package_policy, pretrained_name
 from piars.experiment.render import LEG_COLORS_RGB, compose_frame, render_run
 from piars.experiment.runner import Runner
 from piars.runtime.rollout import RolloutSpec
@@ -159,3 +159,8 @@ def test_a_packaged_policy_acts_and_evaluates_like_its_run(trained_run, tmp_path
     assert "allowed: tiny_stones" in capsys.readouterr().err
     assert main(["eval", str(run_dir), "--pretrained", "tiny_stones"]) == 2
     assert "exactly one" in capsys.readouterr().err
+
+
+def test_shipped_policy_names_follow_the_task_ids():
+    assert pretrained_name("piars/UnevenSteppingStones-v0") == "uneven_stepping_stones"
+    assert pretrained_name("piars/QuincuncialPiles-v0") == "quincuncial_piles"

@@ -23,6 +23,7 @@ from piars.config import (
 )
 from piars.errors import ConfigError
 from piars.experiment.cli_flags import add_backend_flags, flag_overrides
+from piars.experiment.pretrained import available, pretrained_name, pretrained_run_dir
 from piars.experiment.render import render_run
 from piars.experiment.runner import train_run_folder
 from piars.plugins import load_attribute
@@ -45,6 +46,8 @@ RESUMABLE_PREFIXES = ("train.", "backend.")
 DEMO_RUN_DIR = Path("runs/demo")
 DEMO_PRESET = "piars_demo"
 DEMO_VIDEO_S = 8.0
+# The shipped policy's video is long enough for it to cross the course (the oracle needs 29 s).
+SHIPPED_VIDEO_S = 35.0
 
 
 def register_train(subparsers: argparse._SubParsersAction) -> None:
@@ -163,6 +166,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if rc == 0 and cfg.env.id.startswith("piars/"):
         video = render_run(run_dir, run_dir / "final_policy.mp4", seconds=DEMO_VIDEO_S)
         print(f"video of the final policy: {video}")
+        name = pretrained_name(cfg.env.id)
+        if name in available():
+            video = render_run(pretrained_run_dir(name), run_dir / "shipped_policy.mp4",
+                               seconds=SHIPPED_VIDEO_S)
+            print(f"video of the policy shipped for {cfg.env.id} (--pretrained {name}): {video}")
+        else:
+            print(f"no policy is shipped for {cfg.env.id} (shipped: "
+                  f"{', '.join(available()) or 'none'})")
     return rc
 
 

@@ -27,6 +27,13 @@ PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"  # package d
 KEPT_STATE = ("policy", "normalizer")
 
 
+def pretrained_name(env_id: str) -> str:
+    """The name a policy for `env_id` ships under: piars/UnevenSteppingStones-v0 ->
+    uneven_stepping_stones."""
+    stem = env_id.split("/")[-1].rsplit("-v", 1)[0]
+    return "".join(f"_{c.lower()}" if c.isupper() else c for c in stem).lstrip("_")
+
+
 def available(root: Path | None = None) -> list[str]:
     """Names of the shipped policies (under `root`, default the package's)."""
     root = PRETRAINED_DIR if root is None else root
