@@ -12,8 +12,8 @@ Steps, each resumable and each skipped when its output is already there:
    course crossed that the 10-s training episodes cannot reach.
 2. Final evaluation: each run's last policy on `--final-episodes` more courses (`piars eval`'s
    seeds of `--final-seed`, another seed stream), written to `RUN/final_eval.json`.
-3. References: the scripted oracle and action 0 on both sets of courses (stone courses only:
-   the oracle reads the true terrain), `ROOT/<task>-references.json`.
+3. References: action 0 and, on the stone courses, the scripted oracle (it plans footholds
+   from the true terrain), on both sets of courses, `ROOT/<task>-references.json`.
 4. The figure (`piars plot`, with the oracle's and action 0's lines) and the task's entries of
    the `--json` file: per run, and PI-ARS minus ARS seed by seed.
 The script checks that no evaluation course is also a training course.
@@ -53,8 +53,9 @@ from piars.runtime.rollout import make_env  # noqa: E402
 
 ALGOS = ("piars", "ars_e2e")
 MAX_EPISODES_BETWEEN_EVALUATIONS = 250
-STONE_COURSES = ("UnevenSteppingStones", "EasySteppingStones", "FourStoneCourse",
-                 "QuincuncialPiles")
+# The scripted oracle plans footholds on stone courses only (on quincuncial piles it falls
+# within 2 s, as action 0 does).
+ORACLE_COURSES = ("UnevenSteppingStones", "EasySteppingStones", "FourStoneCourse")
 
 
 def evaluation_seeds(eval_seed: int, episodes: int) -> list[int]:
@@ -115,13 +116,13 @@ def references(args: argparse.Namespace, root: Path) -> dict:
     if path.is_file():
         return json.loads(path.read_text())
     out = {}
-    if args.task in STONE_COURSES:
-        courses = {"training_time": evaluation_seeds(args.eval_seed, args.eval_episodes),
-                   "final": episode_seeds(args.final_seed, args.final_episodes)}
-        for policy in ("oracle", "action0"):
-            out[policy] = {name: run_policy(args.task, policy, seeds, args.engine)
-                           for name, seeds in courses.items()}
-            print(f"{args.task} {policy}: {out[policy]}", flush=True)
+    courses = {"training_time": evaluation_seeds(args.eval_seed, args.eval_episodes),
+               "final": episode_seeds(args.final_seed, args.final_episodes)}
+    policies = ("oracle", "action0") if args.task in ORACLE_COURSES else ("action0",)
+    for policy in policies:
+        out[policy] = {name: run_policy(args.task, policy, seeds, args.engine)
+                       for name, seeds in courses.items()}
+        print(f"{args.task} {policy}: {out[policy]}", flush=True)
     path.write_text(json.dumps(out, indent=1) + "\n")
     return out
 
