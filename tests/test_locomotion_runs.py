@@ -22,8 +22,9 @@ def _config():
 def _train(make=None, run_dir=None, iterations=ITERATIONS, resume=False):
     runner = Runner(_config(), run_dir)
     search = runner.algorithm.search
+    backend = None
     if make is not None:
-        search.backend = make(search.worker_spec)
+        backend = search.backend = make(search.worker_spec)
     try:
         if resume:
             runner.resume()
@@ -32,8 +33,8 @@ def _train(make=None, run_dir=None, iterations=ITERATIONS, resume=False):
             runner.save_checkpoint()
         state = (search.theta.copy(), runner.algorithm.replay.state_dict())
     finally:
-        runner.close()
-    return state, rows, search.backend
+        runner.close()  # closes the backend too (the search owns it)
+    return state, rows, backend
 
 
 @pytest.fixture(scope="module")
