@@ -30,7 +30,7 @@ from piars.nets.encoder import as_observation_dict
 from piars.nets.policy import observation_shapes, visual_policy_config
 from piars.runtime.noise import STREAM_ENV, STREAM_INIT, derive_seed, stream_rng, torch_generator
 from piars.runtime.replay import stack_observations
-from piars.runtime.rollout import make_env
+from piars.runtime.rollout import episode_outcome, make_env
 
 # Seed streams of this module (the engine uses 0-5, PI-ARS 101-102).
 STREAM_SAC_ACT = 111
@@ -191,10 +191,7 @@ class SAC:
                 steps += 1
                 if terminated or truncated:
                     break
-            success, distance = info.get("success"), info.get("distance_travelled_m")
-            episodes.append(EvalEpisode(seed, total, steps,
-                                        None if success is None else bool(success),
-                                        None if distance is None else float(distance)))
+            episodes.append(EvalEpisode(seed, total, steps, *episode_outcome(info)))
         return episodes
 
     # ------------------------------------------------------------ state

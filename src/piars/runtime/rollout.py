@@ -95,6 +95,14 @@ class RolloutResult:
     distance_m: float | None = None  # info["distance_travelled_m"] at the end, where reported
 
 
+def episode_outcome(info: Mapping[str, Any]) -> tuple[bool | None, float | None]:
+    """(success, distance travelled in m) from an episode's last ``info``; None where the env
+    reports it not."""
+    success, distance = info.get("success"), info.get("distance_travelled_m")
+    return (None if success is None else bool(success),
+            None if distance is None else float(distance))
+
+
 def success_rate(flags: Sequence[bool | None]) -> float:
     """Share of episodes that succeeded; NaN if the env reports no success signal."""
     known = [bool(f) for f in flags if f is not None]
@@ -185,11 +193,9 @@ class RolloutWorker:
             trajectory = Trajectory(_stack(observations), np.stack(actions),
                                     np.asarray(rewards, np.float64),
                                     np.asarray(terminals, bool), bool(truncated))
-        success, distance = info.get("success"), info.get("distance_travelled_m")
         return RolloutResult(spec, total, raw, steps,
                              collector.moments() if collector is not None else None, trajectory,
-                             None if success is None else bool(success),
-                             None if distance is None else float(distance))
+                             *episode_outcome(info))
 
     def close(self) -> None:
         self.env.close()
