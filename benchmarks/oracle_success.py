@@ -7,8 +7,9 @@ policies and both engines) and prints the success rate, the mean final x, the te
 reasons and the mean episode length, then one line per course, engine and policy:
     RESULT course=<id> engine=<name> policy=<oracle|action0> success=<x> mean_final_x=<m>
 Dynamics randomisation stays on (the training default); the cameras are off, since neither
-policy looks at them. Goal (issue 15): the oracle crosses uneven stepping stones in at least
-90 % of 50 courses on MuJoCo.
+policy looks at them. `--friction-cone` runs with a friction cone instead of the default
+pyramid (`PhysicsSettings.cone_friction`: MuJoCo's elliptic cone, Bullet's cone). Goal
+(issue 15): the oracle crosses uneven stepping stones in at least 90 % of 50 courses on MuJoCo.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import collections
 import time
+from dataclasses import replace
 
 from piars.runtime.threads import limit_threads
 
@@ -24,8 +26,10 @@ limit_threads()
 import numpy as np  # noqa: E402
 
 from piars.envs import paper_tasks  # noqa: E402
+from piars.envs.locomotion_env import LocomotionEnvConfig  # noqa: E402
 from piars.envs.oracle import SteppingStoneOracle  # noqa: E402
 from piars.envs.physics import ENGINES  # noqa: E402
+from piars.envs.physics.settings import PhysicsSettings  # noqa: E402
 
 COURSES = {
     "piars/UnevenSteppingStones-v0": paper_tasks.make_uneven_stepping_stones,
@@ -34,8 +38,10 @@ COURSES = {
 }
 
 
-def run(make, policy, episodes: int, seed0: int, engine: str, verbose: bool = False) -> dict:
-    env = make(cameras=False, engine=engine)
+def run(make, policy, episodes: int, seed0: int, engine: str, verbose: bool = False,
+        friction_cone: bool = False) -> dict:
+    config = replace(LocomotionEnvConfig(), physics=PhysicsSettings(cone_friction=friction_cone))
+    env = make(cameras=False, engine=engine, config=config)
     reasons: collections.Counter = collections.Counter()
     successes, distances, lengths = 0, [], []
     for episode in range(episodes):
@@ -69,6 +75,8 @@ def main() -> None:
     parser.add_argument("--policies", nargs="+", default=["oracle", "action0"],
                         choices=["oracle", "action0"])
     parser.add_argument("--verbose", action="store_true", help="a line per episode")
+    parser.add_argument("--friction-cone", action="store_true",
+                        help="a friction cone (MuJoCo: elliptic) instead of the pyramid")
     args = parser.parse_args()
     oracle = SteppingStoneOracle()
     policies = {"oracle": oracle.act, "action0": lambda env: np.zeros(20)}
@@ -77,7 +85,7 @@ def main() -> None:
             for name in args.policies:
                 t0 = time.perf_counter()
                 result = run(COURSES[course], policies[name], args.episodes, args.seed, engine,
-                             args.verbose)
+                             args.verbose, args.friction_cone)
                 print(f"{course:30s} {engine:8s} {name:7s} episodes {args.episodes:3d}  success "
                       f"{result['success_rate']:.2f}  mean final x {result['mean_x_m']:.2f} m  "
                       f"mean length {result['mean_length_s']:.1f} s  reasons "

@@ -21,10 +21,11 @@ Contact settings and why:
   (10 ms updates, 20 ms MPC) mean the same on both engines;
 - integrator `implicitfast`: the actuators' damping (bias2) and the platform servos are
   integrated implicitly, stable at any gain the controller sends;
-- pyramidal friction cone (MuJoCo's default, and the cone the MPC plans with; PyBullet also
-  runs with its pyramid), condim 3 for the toes: sliding friction only. PyBullet adds 0.01 m of
-  spinning friction on the toes, which resists about 1 N m of yaw in a trot; leaving it out was
-  measured to change the twist tracking by less than the test's tolerance;
+- pyramidal friction cone by default (MuJoCo's default, and the cone the MPC plans with;
+  PyBullet also runs with its pyramid); `PhysicsSettings.cone_friction` selects MuJoCo's
+  elliptic cone, as it selects Bullet's cone; condim 3 for the toes: sliding friction only.
+  PyBullet adds 0.01 m of spinning friction on the toes, which resists about 1 N m of yaw in a
+  trot; leaving it out was measured to change the twist tracking by less than the test's tolerance;
 - friction: the toe geoms have priority, so a contact uses the toe's (randomised) friction
   alone, as PyBullet multiplies it with the terrain's 1.0;
 - solref (0.005, 1): a contact time constant of 5 physics steps (MuJoCo advises at least 2),
@@ -67,7 +68,6 @@ from piars.envs.terrains.layout import (
 )
 
 CONTACT_SOLREF = (0.005, 1.0)
-FRICTION_CONE = mujoco.mjtCone.mjCONE_PYRAMIDAL
 IMPRATIO = 1.0
 TOE_CONDIM = 3
 SOLVER_TOLERANCE = 1e-8
@@ -118,7 +118,8 @@ class MuJoCoWorld:
         spec.option.timestep = self.physics.time_step_s
         spec.option.gravity = [0.0, 0.0, -self.physics.gravity_mps2]
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-        spec.option.cone = FRICTION_CONE
+        spec.option.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if self.physics.cone_friction
+                            else mujoco.mjtCone.mjCONE_PYRAMIDAL)
         spec.option.impratio = IMPRATIO
         spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON
         spec.option.iterations = self.physics.solver_iterations

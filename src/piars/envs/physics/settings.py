@@ -14,8 +14,9 @@ class PhysicsSettings:
     time_step_s: float = 0.001
     solver_iterations: int = 20
     self_collision: bool = False
-    # Bullet's friction pyramid instead of its cone: about 30 % faster stepping (the reference
-    # also turned the cone off); the MPC plans with a pyramid too.
+    # A friction pyramid instead of a cone on both engines: on Bullet about 30 % faster stepping
+    # (the reference also turned the cone off); the MPC plans with a pyramid too. True selects
+    # Bullet's cone and MuJoCo's elliptic cone.
     cone_friction: bool = False
     gravity_mps2: float = 9.81
     foot_friction: float = 1.0

@@ -1,0 +1,49 @@
+"""`PhysicsSettings.cone_friction` on MuJoCo: the pyramid and the elliptic cone differ where they
+should, for a force along the diagonal of the contact plane."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from piars.envs.physics import make_world
+from piars.envs.physics.settings import PhysicsSettings
+from piars.envs.terrains.layout import Box, TerrainLayout
+
+MASS_KG = 2.0
+
+
+def _diagonal_slide_m(cone_friction: bool, force_over_weight: float) -> float:
+    """How far a loose box slides in 1 s under a horizontal force along (1, 1), as a fraction
+    of its weight (friction coefficient 1 on both surfaces)."""
+    physics = PhysicsSettings(cone_friction=cone_friction)
+    world = make_world("mujoco", physics)
+    world.reset()
+    world.add_terrain(TerrainLayout(
+        boxes=(), floor_height_m=0.0, floor_is_ground=True, spawn_xy_m=(0.0, 0.0),
+        spawn_yaw_rad=0.0, moving=(), floor_half_extents_xy_m=(5.0, 5.0)))
+    index = world.add_free_box(Box((0.0, 0.0, 0.05), (0.1, 0.1, 0.05)), MASS_KG)
+    world.finalize()
+    world.advance(200)  # settle on the floor
+    start = world.free_box_position(index)
+    body = world.model.body(f"free_box_{index}").id
+    force_n = force_over_weight * MASS_KG * physics.gravity_mps2
+    world.data.xfrc_applied[body, :2] = force_n / math.sqrt(2.0)
+    world.advance(1000)
+    slide = float(np.linalg.norm(world.free_box_position(index)[:2] - start[:2]))
+    world.close()
+    return slide
+
+
+@pytest.mark.parametrize("cone_friction", [False, True])
+def test_a_force_below_both_limits_does_not_slide(cone_friction):
+    assert _diagonal_slide_m(cone_friction, 0.5) < 0.005
+
+
+def test_the_elliptic_cone_holds_a_diagonal_force_the_pyramid_lets_slide():
+    # 0.85 of the weight along the diagonal: within the cone (|f| <= mu N) but outside the
+    # pyramid (|f_x| + |f_y| = 1.2 mu N > mu N).
+    assert _diagonal_slide_m(False, 0.85) > 0.5
+    assert _diagonal_slide_m(True, 0.85) < 0.005
