@@ -35,6 +35,16 @@ def test_overrides_use_dotted_paths_and_typed_values():
     assert parse_override("a.b=x=y") == ("a.b", "x=y")
 
 
+def test_a_preset_description_names_the_overrides_that_changed_its_budget():
+    plain = load_config("piars_quick").description
+    changed = load_config("piars_quick", overrides=["ars.num_directions=16",
+                                                    "train.max_episodes=5000"])
+    assert changed.description == (
+        f"{plain}; overrides: ars.num_directions=16 train.max_episodes=5000")
+    assert load_config("piars_quick", overrides=["description=mine", "seed=3"]).description \
+        == "mine"
+
+
 def test_resolved_config_round_trips_through_yaml():
     import yaml
 

@@ -528,7 +528,12 @@ def load_config(preset: str | None = None, config_file: str | Path | None = None
         data = preset_data(preset)
     elif config_file is not None:
         data = read_yaml(config_file)
-    data = apply_overrides(data, list(overrides or []))
+    overrides = list(overrides or [])
+    data = apply_overrides(data, overrides)
+    if data.get("description") and overrides and not any(
+            parse_override(text)[0] == "description" for text in overrides):
+        # A preset's one line names its own budget; say what the overrides changed.
+        data["description"] = f"{data['description']}; overrides: {' '.join(overrides)}"
     cfg = parse_config(data)
     validate(cfg, check_env=validate_env)
     return cfg
