@@ -4,12 +4,15 @@
 
 Prints milliseconds per call (median of repeats) of `process_depth` on a real-size 640x480 frame
 and on the 64x48 render, with about 2% missing pixels, of the sensor-noise model, and of one
-64x48 frame of each camera above a stone course with the robot standing on it, per engine
-(PyBullet's TinyRenderer, MuJoCo's mj_multiRay).
+frame of each camera with the robot standing at the start of each task, per engine (PyBullet's
+TinyRenderer; on MuJoCo our ray casting, `piars.envs.physics.raycast`, and for comparison
+MuJoCo's own `mj_multiRay`):
+    RESULT task=<id> engine=<name> camera=<name> render_ms=<x> [multiray_ms=<x>]
 """
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import time
 
@@ -17,12 +20,15 @@ from piars.runtime.threads import limit_threads
 
 limit_threads()
 
+import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
+import piars.envs  # noqa: E402, F401  (registers the tasks)
 from piars.envs.depth import DepthNoiseParams, DepthRange, add_sensor_noise, process_depth  # noqa: E402
-from piars.envs.paper_tasks import make_uneven_stepping_stones  # noqa: E402
 from piars.envs.physics import ENGINES  # noqa: E402
-from piars.envs.sensors.cameras import default_cameras  # noqa: E402
+
+TASKS = ["piars/UnevenSteppingStones-v0", "piars/QuincuncialPiles-v0",
+         "piars/MovingPlatforms-v0", "piars/IndoorNavigation-v0"]
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -35,6 +41,11 @@ def _median_ms(fn, repeats: int) -> float:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", nargs="+", default=TASKS)
+    parser.add_argument("--engines", nargs="+", default=list(ENGINES), choices=ENGINES)
+    parser.add_argument("--repeats", type=int, default=200)
+    args = parser.parse_args()
     rng = np.random.default_rng(0)
     depth_range = DepthRange(0.2, 3.0)
     for height, width in ((480, 640), (48, 64)):
@@ -45,15 +56,24 @@ def main() -> None:
               f"{_median_ms(lambda h=holes: process_depth(h, depth_range), 200):.3f} ms")
         print(f"add_sensor_noise {width}x{height}: "
               f"{_median_ms(lambda f=frame: add_sensor_noise(f, rng, DepthNoiseParams(), depth_range), 200):.3f} ms")  # noqa: E501
-    for engine in ENGINES:
-        env = make_uneven_stepping_stones(engine=engine, randomize_dynamics=False)
-        env.reset(seed=0)
-        robot = env.robot
-        for camera in default_cameras():
-            ms = _median_ms(lambda c=camera, w=env.world, r=robot: c.render_depth_m(
-                w, r.base_position_world, r.base_quaternion_xyzw), 200)
-            print(f"render {camera.name} 64x48 on {engine}: {ms:.3f} ms")
-        env.close()
+    for task in args.tasks:
+        for engine in args.engines:
+            env = gym.make(task, engine=engine, randomize_dynamics=False).unwrapped
+            env.reset(seed=0)
+            world, robot = env.world, env.robot
+            for camera in env.cameras:
+                ms = _median_ms(lambda c=camera, w=world, r=robot: c.render_depth_m(
+                    w, r.base_position_world, r.base_quaternion_xyzw), args.repeats)
+                line = f"RESULT task={task} engine={engine} camera={camera.name} render_ms={ms:.3f}"
+                if engine == "mujoco":
+                    view = camera.depth_view(*camera.pose_world(robot.base_position_world,
+                                                                robot.base_quaternion_xyzw))
+                    multiray = _median_ms(lambda v=view, w=world: w.depth_image_multiray(v),
+                                          args.repeats)
+                    line += f" multiray_ms={multiray:.3f}"
+                print(line, flush=True)
+            env.close()
+
 
 if __name__ == "__main__":
     main()

@@ -152,10 +152,15 @@ def test_floor_and_box_give_the_analytic_depth_within_a_millimetre(worlds):
     np.testing.assert_allclose(raw, 1.234, atol=1e-3)
 
 
-def test_mujoco_ray_casting_matches_mj_multiray_with_the_robot_in_view():
+@pytest.mark.parametrize("task", ["UnevenSteppingStones", "QuincuncialPiles",
+                                  "IndoorNavigation"])
+def test_mujoco_ray_casting_matches_mj_multiray_with_the_robot_in_view(task):
+    # Stones: few large boxes and the robot's legs; piles: about a hundred small boxes, each
+    # tested on its own pixel rectangle; rooms: long walls seen from inside, partly behind the
+    # camera.
     import gymnasium as gym
 
-    env = gym.make("piars/UnevenSteppingStones-v0", engine="mujoco").unwrapped
+    env = gym.make(f"piars/{task}-v0", engine="mujoco").unwrapped
     try:
         env.reset(seed=2)
         for _ in range(6):
@@ -168,6 +173,8 @@ def test_mujoco_ray_casting_matches_mj_multiray_with_the_robot_in_view():
             fast, reference = world.depth_image(view), world.depth_image_multiray(view)
             assert np.abs(fast - reference).max() < 1e-5
             assert (reference < camera.config.far_m).mean() > 0.5  # it sees something
+        if task != "UnevenSteppingStones":
+            return
         belly = env.cameras[1]
         eye, forward, up = belly.pose_world(robot.base_position_world, robot.base_quaternion_xyzw)
         legs = world.depth_image(belly.depth_view(eye, forward, up))

@@ -106,7 +106,7 @@ class MuJoCoWorld:
         self._latency_s = 0.0
         self._command: MotorCommand | None = None
         self._external_force_base: np.ndarray | None = None
-        self._ray_cache: dict[tuple, np.ndarray] = {}
+        self._ray_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._robot_pose: tuple[np.ndarray, float] | None = None
         self._free_boxes: list[str] = []
 
@@ -443,21 +443,26 @@ class MuJoCoWorld:
             self.data.xfrc_applied[self._chassis] = 0.0
 
     # -------------------------------------------------------------- sensors
+    def _ray_grid(self, view: DepthView) -> tuple[np.ndarray, np.ndarray]:
+        """The camera-frame ray tangents of the pixel centres: u per column (x right,
+        ascending) and v per row (y up, row 0 at the top as OpenGL's read-back flipped)."""
+        key = (view.horizontal_fov_deg, view.vertical_fov_deg, view.width_px, view.height_px)
+        grid = self._ray_cache.get(key)
+        if grid is None:
+            tx = math.tan(math.radians(view.horizontal_fov_deg) / 2.0)
+            ty = math.tan(math.radians(view.vertical_fov_deg) / 2.0)
+            u = (2.0 * (np.arange(view.width_px) + 0.5) / view.width_px - 1.0) * tx
+            v = (1.0 - 2.0 * (np.arange(view.height_px) + 0.5) / view.height_px) * ty
+            grid = (u, v)
+            self._ray_cache[key] = grid
+        return grid
+
     def _ray_directions(self, view: DepthView) -> np.ndarray:
         """(H*W, 3) ray directions in the camera frame (x right, y up, z forward), scaled so
         that their forward component is 1: a ray's hit distance is then the planar depth."""
-        key = (view.horizontal_fov_deg, view.vertical_fov_deg, view.width_px, view.height_px)
-        rays = self._ray_cache.get(key)
-        if rays is None:
-            tx = math.tan(math.radians(view.horizontal_fov_deg) / 2.0)
-            ty = math.tan(math.radians(view.vertical_fov_deg) / 2.0)
-            # Pixel centres, row 0 at the top of the image (as OpenGL's read-back flipped).
-            u = (2.0 * (np.arange(view.width_px) + 0.5) / view.width_px - 1.0) * tx
-            v = (1.0 - 2.0 * (np.arange(view.height_px) + 0.5) / view.height_px) * ty
-            uu, vv = np.meshgrid(u, v)
-            rays = np.stack([uu.ravel(), vv.ravel(), np.ones(uu.size)], axis=1)
-            self._ray_cache[key] = rays
-        return rays
+        u, v = self._ray_grid(view)
+        uu, vv = np.meshgrid(u, v)
+        return np.stack([uu.ravel(), vv.ravel(), np.ones(uu.size)], axis=1)
 
     def depth_image(self, view: DepthView) -> np.ndarray:
         """Planar depth by ray casting: `raycast.planar_depth` (numba) over the geoms in front
@@ -470,8 +475,9 @@ class MuJoCoWorld:
         geoms = self._seen_geoms if view.sees_robot else self._terrain_geoms
         m, d = self.model, self.data
         out = np.empty(view.width_px * view.height_px, dtype=np.float64)
-        raycast.planar_depth(np.asarray(view.eye_world, dtype=np.float64),
-                             self._ray_directions(view), right, up, forward, m.geom_type[geoms],
+        u_columns, v_rows = self._ray_grid(view)
+        raycast.planar_depth(np.asarray(view.eye_world, dtype=np.float64), u_columns, v_rows,
+                             right, up, forward, m.geom_type[geoms],
                              d.geom_xpos[geoms], d.geom_xmat[geoms], m.geom_size[geoms],
                              m.geom_rbound[geoms], float(view.far_m), out)
         return out.reshape(view.height_px, view.width_px).astype(np.float32)
