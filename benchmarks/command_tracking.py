@@ -82,13 +82,14 @@ def main() -> None:
     parser.add_argument("--mpc-period", type=int, default=ControllerConfig.mpc_period_steps)
     parser.add_argument("--solver-iterations", type=int,
                         default=PhysicsSettings.solver_iterations)
-    parser.add_argument("--cone-friction", action="store_true")
+    parser.add_argument("--friction-cone", choices=["pyramid", "cone"], default=None,
+                        help="default: the engine's (MuJoCo elliptic cone, Bullet pyramid)")
     parser.add_argument("--seeds", type=int, default=0)
     parser.add_argument("--engine", default=DEFAULT_ENGINE, choices=ENGINES)
     args = parser.parse_args()
     config = LocomotionEnvConfig(
         physics=PhysicsSettings(solver_iterations=args.solver_iterations,
-                                cone_friction=args.cone_friction),
+                                friction_cone=args.friction_cone),
         controller=ControllerConfig(control_period_steps=args.control_period,
                                     mpc_period_steps=args.mpc_period),
         randomization=DynamicsRandomization.off())
@@ -117,7 +118,8 @@ def main() -> None:
     cases.append(("footholds x +0.1", fast, 5.0, None))
     print(f"engine {args.engine}, control period {args.control_period} ms, "
           f"MPC period {args.mpc_period} ms, "
-          f"solver iterations {args.solver_iterations}, cone friction {args.cone_friction}")
+          f"solver iterations {args.solver_iterations}, "
+          f"friction cone {args.friction_cone or 'default'}")
     for name, action, seconds, push in cases:
         r = run(config, action, seconds, push, engine=args.engine)
         print(f"{name:18s} {r['reason']:10s} speed {r['speed']:6.3f}  pitch {r['pitch']:6.3f}  "

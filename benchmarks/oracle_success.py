@@ -6,9 +6,11 @@ Runs each policy on each course for N episodes (seeds 0..N-1, the same terrains 
 policies and both engines) and prints the success rate, the mean final x, the termination
 reasons and the mean episode length, then one line per course, engine and policy:
     RESULT course=<id> engine=<name> policy=<oracle|action0> success=<x> mean_final_x=<m>
+        cpu_s_per_sim_s=<x>
+(the last on the same line: CPU seconds of this process per simulated second).
 Dynamics randomisation stays on (the training default); the cameras are off, since neither
-policy looks at them. `--friction-cone` runs with a friction cone instead of the default
-pyramid (`PhysicsSettings.cone_friction`: MuJoCo's elliptic cone, Bullet's cone). Goal
+policy looks at them. `--friction-cone pyramid|cone` overrides each engine's default
+(`PhysicsSettings.friction_cone`: MuJoCo's elliptic cone, Bullet's pyramid). Goal
 (issue 15): the oracle crosses uneven stepping stones in at least 90 % of 50 courses on MuJoCo.
 """
 
@@ -39,11 +41,12 @@ COURSES = {
 
 
 def run(make, policy, episodes: int, seed0: int, engine: str, verbose: bool = False,
-        friction_cone: bool = False) -> dict:
-    config = replace(LocomotionEnvConfig(), physics=PhysicsSettings(cone_friction=friction_cone))
+        friction_cone: str | None = None) -> dict:
+    config = replace(LocomotionEnvConfig(), physics=PhysicsSettings(friction_cone=friction_cone))
     env = make(cameras=False, engine=engine, config=config)
     reasons: collections.Counter = collections.Counter()
     successes, distances, lengths = 0, [], []
+    cpu0 = time.process_time()
     for episode in range(episodes):
         env.reset(seed=seed0 + episode)
         while True:
@@ -58,9 +61,11 @@ def run(make, policy, episodes: int, seed0: int, engine: str, verbose: bool = Fa
         if verbose:
             print(f"  seed {seed0 + episode}: {info['termination_reason']} at "
                   f"{info['time_s']:.1f} s, x {distances[-1]:.2f} m", flush=True)
+    cpu_s = time.process_time() - cpu0
     env.close()
     return {"success_rate": successes / episodes, "mean_x_m": float(np.mean(distances)),
-            "mean_length_s": float(np.mean(lengths)), "reasons": dict(reasons)}
+            "mean_length_s": float(np.mean(lengths)), "reasons": dict(reasons),
+            "cpu_s_per_sim_s": cpu_s / float(np.sum(lengths))}
 
 
 def main() -> None:
@@ -75,8 +80,8 @@ def main() -> None:
     parser.add_argument("--policies", nargs="+", default=["oracle", "action0"],
                         choices=["oracle", "action0"])
     parser.add_argument("--verbose", action="store_true", help="a line per episode")
-    parser.add_argument("--friction-cone", action="store_true",
-                        help="a friction cone (MuJoCo: elliptic) instead of the pyramid")
+    parser.add_argument("--friction-cone", choices=["pyramid", "cone"], default=None,
+                        help="default: the engine's (MuJoCo elliptic cone, Bullet pyramid)")
     args = parser.parse_args()
     oracle = SteppingStoneOracle()
     policies = {"oracle": oracle.act, "action0": lambda env: np.zeros(20)}
@@ -92,7 +97,8 @@ def main() -> None:
                       f"{result['reasons']}  ({time.perf_counter() - t0:.0f} s)", flush=True)
                 print(f"RESULT course={course} engine={engine} policy={name} "
                       f"success={result['success_rate']:.3f} "
-                      f"mean_final_x={result['mean_x_m']:.3f}", flush=True)
+                      f"mean_final_x={result['mean_x_m']:.3f} "
+                      f"cpu_s_per_sim_s={result['cpu_s_per_sim_s']:.3f}", flush=True)
 
 
 if __name__ == "__main__":

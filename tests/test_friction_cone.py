@@ -1,5 +1,5 @@
-"""`PhysicsSettings.cone_friction` on MuJoCo: the pyramid and the elliptic cone differ where they
-should, for a force along the diagonal of the contact plane."""
+"""`PhysicsSettings.friction_cone` on MuJoCo: the pyramid and the elliptic cone (the default)
+differ where they should, for a force along the diagonal of the contact plane."""
 
 from __future__ import annotations
 
@@ -11,14 +11,15 @@ import pytest
 from piars.envs.physics import make_world
 from piars.envs.physics.settings import PhysicsSettings
 from piars.envs.terrains.layout import Box, TerrainLayout
+from piars.errors import ConfigError
 
 MASS_KG = 2.0
 
 
-def _diagonal_slide_m(cone_friction: bool, force_over_weight: float) -> float:
+def _diagonal_slide_m(friction_cone: str | None, force_over_weight: float) -> float:
     """How far a loose box slides in 1 s under a horizontal force along (1, 1), as a fraction
     of its weight (friction coefficient 1 on both surfaces)."""
-    physics = PhysicsSettings(cone_friction=cone_friction)
+    physics = PhysicsSettings(friction_cone=friction_cone)
     world = make_world("mujoco", physics)
     world.reset()
     world.add_terrain(TerrainLayout(
@@ -37,13 +38,21 @@ def _diagonal_slide_m(cone_friction: bool, force_over_weight: float) -> float:
     return slide
 
 
-@pytest.mark.parametrize("cone_friction", [False, True])
-def test_a_force_below_both_limits_does_not_slide(cone_friction):
-    assert _diagonal_slide_m(cone_friction, 0.5) < 0.005
+@pytest.mark.parametrize("friction_cone", ["pyramid", "cone"])
+def test_a_force_below_both_limits_does_not_slide(friction_cone):
+    assert _diagonal_slide_m(friction_cone, 0.5) < 0.005
 
 
 def test_the_elliptic_cone_holds_a_diagonal_force_the_pyramid_lets_slide():
     # 0.85 of the weight along the diagonal: within the cone (|f| <= mu N) but outside the
-    # pyramid (|f_x| + |f_y| = 1.2 mu N > mu N).
-    assert _diagonal_slide_m(False, 0.85) > 0.5
-    assert _diagonal_slide_m(True, 0.85) < 0.005
+    # pyramid (|f_x| + |f_y| = 1.2 mu N > mu N). The default is the cone.
+    assert _diagonal_slide_m("pyramid", 0.85) > 0.5
+    assert _diagonal_slide_m("cone", 0.85) < 0.005
+    assert _diagonal_slide_m(None, 0.85) < 0.005
+    assert _diagonal_slide_m(None, 1.2) > 0.5  # and it still slides beyond mu N
+
+
+def test_an_unknown_friction_cone_is_a_one_line_error():
+    with pytest.raises(ConfigError, match="physics.friction_cone must be one of None, pyramid, "
+                                          "cone, got 'elliptic'"):
+        PhysicsSettings(friction_cone="elliptic")

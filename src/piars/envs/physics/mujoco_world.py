@@ -21,9 +21,14 @@ Contact settings and why:
   (10 ms updates, 20 ms MPC) mean the same on both engines;
 - integrator `implicitfast`: the actuators' damping (bias2) and the platform servos are
   integrated implicitly, stable at any gain the controller sends;
-- pyramidal friction cone by default (MuJoCo's default, and the cone the MPC plans with;
-  PyBullet also runs with its pyramid); `PhysicsSettings.cone_friction` selects MuJoCo's
-  elliptic cone, as it selects Bullet's cone; condim 3 for the toes: sliding friction only.
+- the elliptic friction cone (`PhysicsSettings.friction_cone` None or "cone"; "pyramid" for
+  MuJoCo's pyramid): the Coulomb cone, at the pyramid's cost. MuJoCo's pyramid bounds |f_x| +
+  |f_y| by mu N, so it admits only mu N / sqrt(2) along the diagonals, where Bullet's pyramid
+  (each of |f_x|, |f_y| below mu N) admits sqrt(2) mu N; with the pyramid the oracle lost 3 of 50
+  stone courses on MuJoCo (none on PyBullet), with the cone none. The MPC plans forces with
+  |f_x|, |f_y| <= 0.45 f_z, whose corners (0.64 f_z from the axis) lie within the cone for
+  every randomised friction but 0.6-0.64, and outside MuJoCo's pyramid for any friction below
+  0.9. condim 3 for the toes: sliding friction only.
   PyBullet adds 0.01 m of spinning friction on the toes, which resists about 1 N m of yaw in a
   trot; leaving it out was measured to change the twist tracking by less than the test's tolerance;
 - friction: the toe geoms have priority, so a contact uses the toe's (randomised) friction
@@ -118,8 +123,9 @@ class MuJoCoWorld:
         spec.option.timestep = self.physics.time_step_s
         spec.option.gravity = [0.0, 0.0, -self.physics.gravity_mps2]
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-        spec.option.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if self.physics.cone_friction
-                            else mujoco.mjtCone.mjCONE_PYRAMIDAL)
+        spec.option.cone = (mujoco.mjtCone.mjCONE_PYRAMIDAL
+                            if self.physics.friction_cone == "pyramid"
+                            else mujoco.mjtCone.mjCONE_ELLIPTIC)
         spec.option.impratio = IMPRATIO
         spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON
         spec.option.iterations = self.physics.solver_iterations

@@ -125,7 +125,8 @@ class PyBulletWorld:
         pybullet.setPhysicsEngineParameter(
             fixedTimeStep=self.physics.time_step_s,
             numSolverIterations=self.physics.solver_iterations,
-            enableConeFriction=int(self.physics.cone_friction), physicsClientId=c)
+            enableConeFriction=int(self.physics.friction_cone == "cone"),
+            physicsClientId=c)
         self.body_id = -1 if self._kept_body < 0 else self.body_id
         self.floor_body_id = -1
         self.static_body_ids, self.moving_body_ids, self._constraints = [], [], []

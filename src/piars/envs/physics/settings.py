@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 from piars.errors import ConfigError
 
+FRICTION_CONES = (None, "pyramid", "cone")
+
 
 @dataclass(frozen=True)
 class PhysicsSettings:
@@ -14,10 +16,11 @@ class PhysicsSettings:
     time_step_s: float = 0.001
     solver_iterations: int = 20
     self_collision: bool = False
-    # A friction pyramid instead of a cone on both engines: on Bullet about 30 % faster stepping
-    # (the reference also turned the cone off); the MPC plans with a pyramid too. True selects
-    # Bullet's cone and MuJoCo's elliptic cone.
-    cone_friction: bool = False
+    # "pyramid", "cone", or None for the engine's default: MuJoCo's elliptic cone (the Coulomb
+    # cone, at the pyramid's cost, and the oracle crosses 50 of 50 stone courses with it against
+    # 47 with MuJoCo's pyramid), Bullet's pyramid (about 30 % faster stepping than its cone; the
+    # reference also turned the cone off). Measurements in docs/TASKS.md.
+    friction_cone: str | None = None
     gravity_mps2: float = 9.81
     foot_friction: float = 1.0
     # The URDF's 0.1 lets each stance toe resist up to 0.1 m x its normal force (~10 N m) of
@@ -25,6 +28,9 @@ class PhysicsSettings:
     foot_spinning_friction: float = 0.01
 
     def __post_init__(self) -> None:
+        if self.friction_cone not in FRICTION_CONES:
+            raise ConfigError(f"physics.friction_cone must be one of "
+                              f"{', '.join(map(str, FRICTION_CONES))}, got {self.friction_cone!r}")
         if not 0.0002 <= self.time_step_s <= 0.005:
             raise ConfigError(
                 f"physics.time_step_s must be in [0.0002, 0.005], got {self.time_step_s}")
