@@ -367,8 +367,8 @@ class LocomotionController:
             self.kp[sl] = self._swing_kp
             self.q_des[sl] = q_sol[leg]
             if swing_legs[leg]:  # qd_des = J^-1 v_foot
-                self.qd_des[sl] = kinematics._solve_damped(jac[leg].tolist(),
-                                                           velocities[leg].tolist(), 1e-6)
+                v = velocities[leg].tolist()
+                self.qd_des[sl] = kinematics.solve_damped(jac[leg], v[0], v[1], v[2], 1e-6)
             else:
                 self.qd_des[sl] = 0.0
             self.tau_ff[sl] = 0.0
