@@ -67,8 +67,9 @@ ROT_BASE_FROM_HIP = _rpy_matrix(1.57079, 0.0, 1.57079)
 
 
 # Constants of the per-leg closed form below, compiled by numba: on arrays this small a
-# compiled loop beats both numpy's per-call overhead and Python floats (measured: FK and
-# Jacobians of four legs 112 us in Python floats, against about 1 us compiled).
+# compiled loop beats both numpy's per-call overhead and Python floats (measured side by side
+# on the loaded Xeon: FK and Jacobians of four legs 75 us in Python floats against 12 us
+# compiled, most of it the call itself; the controller's two-step IK 155 us against 16 us).
 _R = ROT_BASE_FROM_HIP.copy()
 _HIP_ORIGINS = HIP_ORIGINS_BASE.copy()
 _SIGNS = ABDUCTION_SIGN.copy()
