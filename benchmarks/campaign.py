@@ -14,7 +14,8 @@ Steps, each resumable and each skipped when its output is already there:
    seeds of `--final-seed`, another seed stream), written to `RUN/final_eval.json`.
 3. References: action 0 and, on the stone courses, the scripted oracle (it plans footholds
    from the true terrain), on both sets of courses, `ROOT/<task>-references.json`.
-4. The figure (`piars plot`, with the oracle's and action 0's lines) and the task's entries of
+4. The figure (`piars plot`: distance, success rate and return, each panel with the oracle's
+   and action 0's lines on the same courses) and the task's entries of
    the `--json` file: per run, and PI-ARS minus ARS seed by seed.
 The script checks that no evaluation course is also a training course.
 
@@ -207,10 +208,12 @@ def main(argv: list[str] | None = None) -> int:
     # the figure, from the run folders
     args.figures.mkdir(parents=True, exist_ok=True)
     out = args.figures / f"campaign_{args.task}.png"
-    lines = [f"{name} (training-time courses)={refs[name]['training_time']['return_mean']:.3f}"
-             for name in ("oracle", "action0") if name in refs]
+    # one panel per metric, each with the oracle's and action 0's figure on the same courses
+    metrics = {"distance": "distance_mean_m", "success": "success_rate", "return": "return_mean"}
+    lines = [f"{metric}:{name}={refs[name]['training_time'][key]:.3f}"
+             for metric, key in metrics.items() for name in ("oracle", "action0") if name in refs]
     subprocess.run([sys.executable, "-m", "piars.cli", "plot", *map(str, run_dirs),
-                    "--out", str(out), "--title",
+                    "--out", str(out), "--metric", *metrics, "--title",
                     f"{args.task}: {len(args.seeds)} seeds, {args.directions} directions, "
                     f"{args.eval_episodes} fixed courses at {time_limit_s:.0f} s",
                     *(x for line in lines for x in ("--reference", line))], check=True)

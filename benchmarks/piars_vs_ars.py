@@ -55,10 +55,12 @@ def _flat(data: dict, prefix: str = "") -> dict[str, object]:
 
 def _differences(found: dict, expected: dict) -> list[str]:
     """Settings where a run folder's config differs from this comparison's, as `key=found
-    (asked)`; the fields `piars train --resume` may change (budgets, backend) are left out."""
+    (asked)`; the fields `piars train --resume` may change (budgets, backend) are left out, and
+    so is the description, a sentence that also names the budget and backend overrides."""
     found, expected = _flat(found), _flat(expected)
     return [f"{key}={found[key]!r} (asked {value!r})" for key, value in expected.items()
-            if key in found and found[key] != value and not key.startswith(RESUMABLE_PREFIXES)]
+            if key in found and found[key] != value and key != "description"
+            and not key.startswith(RESUMABLE_PREFIXES)]
 
 
 def run_one(root: Path, task: str, algo: str, seed: int, args: argparse.Namespace) -> Path:

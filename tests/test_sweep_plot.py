@@ -93,7 +93,9 @@ def test_plot_command_writes_png_svg_and_json(tmp_path, capsys):
 
 def test_reference_lines_are_labelled_and_checked(tmp_path):
     assert parse_references(["1.5", "action 0=0.4", "oracle=3"]) == [
-        ("oracle", 1.5), ("action 0", 0.4), ("oracle", 3.0)]
+        ("return", "oracle", 1.5), ("return", "action 0", 0.4), ("return", "oracle", 3.0)]
+    assert parse_references(["distance:oracle=9.6", "success:0.5", "a:b=1"], "x", "distance") == [
+        ("distance", "oracle", 9.6), ("success", "x", 0.5), ("distance", "a:b", 1.0)]
     with pytest.raises(ConfigError, match="--reference 'oracle=fast'"):
         parse_references(["oracle=fast"])
     runs = [_fake_run(tmp_path / f"r{i}", "ars", [0, 10], [0.0, float(i)]) for i in range(2)]
@@ -102,3 +104,39 @@ def test_reference_lines_are_labelled_and_checked(tmp_path):
                  "--reference", "action0=0.7"]) == 0
     svg = out.with_suffix(".svg").read_text()
     assert "oracle" in svg and "action0" in svg
+
+
+def _fake_eval_run(path, algo, episodes, distances, successes):
+    path.mkdir(parents=True)
+    (path / "config.yaml").write_text(yaml.safe_dump({"algo": algo, "env": {"id": "X"}}))
+    lines = ["iteration,episodes,eval_return_mean,eval_distance_mean_m,eval_success_rate"]
+    lines += [f"{i},{e},{d / 2},{d},{s}"
+              for i, (e, d, s) in enumerate(zip(episodes, distances, successes, strict=True))]
+    (path / "metrics.csv").write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_distance_and_success_panels_with_their_own_reference_lines(tmp_path, capsys):
+    runs = [_fake_eval_run(tmp_path / "p0", "piars", [0, 100], [1.0, 3.0], [0.0, 0.2]),
+            _fake_eval_run(tmp_path / "p1", "piars", [0, 100], [1.0, 5.0], [0.0, 0.4])]
+    summary = aggregate([read_run_curve(r) for r in runs])["piars"]
+    assert summary["final_distance_m"] == pytest.approx(4.0)
+    assert summary["final_distance_stderr_m"] == pytest.approx(1.0)
+    assert summary["final_success_rate"] == pytest.approx(0.3)
+    assert summary["final_mean"] == pytest.approx(2.0)  # the return column
+    out = tmp_path / "fig.png"
+    assert main(["plot", *map(str, runs), "--out", str(out), "--metric", "distance", "success",
+                 "--reference", "distance:oracle-distance-line=9.6",
+                 "--reference", "success:action0-success-line=0"]) == 0
+    assert "distance 4.000 +- 1.000 m" in capsys.readouterr().out
+    svg = out.with_suffix(".svg").read_text()
+    assert "distance travelled" in svg and "success rate" in svg
+    assert "oracle-distance-line" in svg and "action0-success-line" in svg
+    assert "evaluation return" not in svg  # only the panels asked for
+    # a run folder of an older version, without the distance column, plots with a gap
+    old = _fake_run(tmp_path / "old", "ars", [0, 10], [0.0, 1.0])
+    assert aggregate([read_run_curve(old)])["ars"]["final_distance_m"] is None
+    with pytest.raises(SystemExit) as bad:  # argparse names the allowed metrics
+        main(["plot", str(old), "--out", str(tmp_path / "old.png"), "--metric", "speed"])
+    assert bad.value.code == 2
+    assert "choose from 'return', 'distance', 'success'" in capsys.readouterr().err

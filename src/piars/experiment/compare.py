@@ -1,15 +1,16 @@
-"""`piars plot`: mean and standard error of the evaluation return across trials.
+"""`piars plot`: mean and standard error of the evaluation curves across trials.
 
-Each run folder contributes its evaluation curve (``eval_return_mean`` of the unperturbed
-policy against training episodes, from ``metrics.csv``). Runs are grouped by algorithm (the
-``algo`` of their ``config.yaml``; ``--group-by`` picks another field). Within a group every
-curve is read as a step function (the latest evaluation at or before each point) on a common
-grid of training episodes that stops where the shortest run of the group stops, so each point
-averages every trial. The figure shows the mean and +-1 standard error (sample standard
-deviation / sqrt(n)) per group, an optional reference line (the scripted oracle), and is
-written as PNG and SVG; the numbers behind it go to a JSON file beside them, with the success
-rate of the evaluations (``eval_success_rate``: course crossed, goal reached) on the same grid,
-since a return alone cannot tell a policy that crosses from one that walks far and falls.
+Each run folder contributes its evaluation curves (the unperturbed policy's mean return,
+distance travelled and success rate against training episodes, from ``metrics.csv``). Runs are
+grouped by algorithm (the ``algo`` of their ``config.yaml``; ``--group-by`` picks another
+field). Within a group every curve is read as a step function (the latest evaluation at or
+before each point) on a common grid of training episodes that stops where the shortest run of
+the group stops, so each point averages every trial. The figure shows the mean and +-1 standard
+error (sample standard deviation / sqrt(n)) per group, one panel per ``--metric`` (return,
+distance, success), with optional reference lines (the scripted oracle, action 0), and is
+written as PNG and SVG; the numbers behind it go to a JSON file beside them, all three metrics
+on the same grid, since a return alone cannot tell a policy that crosses from one that walks
+far and falls.
 """
 
 from __future__ import annotations
@@ -28,6 +29,12 @@ from piars.errors import ConfigError
 from piars.experiment.logger import read_metrics
 
 GRID_POINTS = 200
+# --metric name -> (metrics.csv column, axis label)
+METRICS = {
+    "return": ("eval_return_mean", "evaluation return"),
+    "distance": ("eval_distance_mean_m", "distance travelled, m"),
+    "success": ("eval_success_rate", "success rate"),
+}
 
 
 @dataclass
@@ -37,6 +44,11 @@ class RunCurve:
     episodes: np.ndarray  # training episodes at each evaluation
     returns: np.ndarray   # mean evaluation return there
     successes: np.ndarray  # success rate there (NaN: no success signal, or an older run)
+    distances_m: np.ndarray  # mean distance travelled there (NaN: an older run)
+
+    def metric(self, name: str) -> np.ndarray:
+        return {"return": self.returns, "distance": self.distances_m,
+                "success": self.successes}[name]
 
 
 def _config_field(config: dict, dotted: str) -> str:
@@ -63,7 +75,9 @@ def read_run_curve(run_dir: Path, group_by: str = "algo") -> RunCurve:
                           "(eval_return_mean is empty)")
     return RunCurve(run_dir, group, np.array([r["episodes"] for r in rows], dtype=float),
                     np.array([r["eval_return_mean"] for r in rows], dtype=float),
-                    np.array([r.get("eval_success_rate", math.nan) for r in rows], dtype=float))
+                    np.array([r.get("eval_success_rate", math.nan) for r in rows], dtype=float),
+                    np.array([r.get("eval_distance_mean_m", math.nan) for r in rows],
+                             dtype=float))
 
 
 def _mean_stderr(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -90,6 +104,8 @@ def aggregate(curves: list[RunCurve]) -> dict[str, dict[str, list[float] | int]]
                                                                             strict=True)]))
         success, success_se = _mean_stderr(np.stack([c.successes[i] for c, i in
                                                      zip(members, latest, strict=True)]))
+        distance, distance_se = _mean_stderr(np.stack([c.distances_m[i] for c, i in
+                                                       zip(members, latest, strict=True)]))
         out[name] = {"episodes": grid.tolist(), "mean": mean.tolist(), "stderr": se.tolist(),
                      "runs": len(members), "final_mean": float(mean[-1]),
                      "final_stderr": float(se[-1]),
@@ -97,6 +113,10 @@ def aggregate(curves: list[RunCurve]) -> dict[str, dict[str, list[float] | int]]
                      "success_rate_stderr": _finite_or_none(success_se),
                      "final_success_rate": _finite_or_none(success[-1:])[0],
                      "final_success_rate_stderr": _finite_or_none(success_se[-1:])[0],
+                     "distance_mean_m": _finite_or_none(distance),
+                     "distance_stderr_m": _finite_or_none(distance_se),
+                     "final_distance_m": _finite_or_none(distance[-1:])[0],
+                     "final_distance_stderr_m": _finite_or_none(distance_se[-1:])[0],
                      "run_dirs": [str(c.run_dir) for c in members]}
     return out
 
@@ -106,37 +126,56 @@ def _finite_or_none(values: np.ndarray) -> list[float | None]:
     return [float(v) if math.isfinite(v) else None for v in values]
 
 
-def parse_references(values: list[str] | None, default_label: str = "oracle"
-                     ) -> list[tuple[str, float]]:
-    """``--reference`` values, each ``VALUE`` (labelled `default_label`) or ``LABEL=VALUE``."""
+def parse_references(values: list[str] | None, default_label: str = "oracle",
+                     default_metric: str = "return") -> list[tuple[str, str, float]]:
+    """``--reference`` values, each ``[METRIC:][LABEL=]VALUE``, as (metric, label, value):
+    the metric defaults to `default_metric`, the label to `default_label`."""
     references = []
     for text in values or []:
-        label, _, number = text.rpartition("=") if "=" in text else (default_label, "", text)
+        metric, sep, rest = text.partition(":")
+        if not sep or metric not in METRICS:
+            metric, rest = default_metric, text
+        label, _, number = rest.rpartition("=") if "=" in rest else (default_label, "", rest)
         try:
-            references.append((label, float(number)))
+            references.append((metric, label, float(number)))
         except ValueError:
-            raise ConfigError(f"--reference {text!r}: expected a number or LABEL=NUMBER, "
-                              "for example oracle=3.1") from None
+            raise ConfigError(f"--reference {text!r}: expected [METRIC:][LABEL=]NUMBER, for "
+                              "example oracle=3.1 or distance:oracle=9.6 (METRIC: one of "
+                              f"{', '.join(METRICS)})") from None
     return references
 
 
+_CURVE_KEYS = {"return": ("mean", "stderr"), "distance": ("distance_mean_m", "distance_stderr_m"),
+               "success": ("success_rate_mean", "success_rate_stderr")}
+
+
 def plot_comparison(summary: dict, out_path: Path, title: str | None = None,
-                    references: list[tuple[str, float]] | None = None) -> list[Path]:
-    fig = Figure(figsize=(7, 4.2), dpi=120)  # no pyplot: no global backend or registry
-    ax = fig.subplots()
-    for name, g in summary.items():
-        x, m, s = (np.asarray(g[k]) for k in ("episodes", "mean", "stderr"))
-        (line,) = ax.plot(x, m, lw=1.6, label=f"{name} (n={g['runs']})")
-        ax.fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.2)
+                    references: list[tuple[str, str, float]] | None = None,
+                    metrics: tuple[str, ...] = ("return",)) -> list[Path]:
+    """One panel per metric (mean +- s.e. per group, and the references of that metric)."""
+    for metric in metrics:
+        if metric not in METRICS:
+            raise ConfigError(f"--metric {metric!r}: allowed {', '.join(METRICS)}")
+    fig = Figure(figsize=(7 if len(metrics) == 1 else 4.6 * len(metrics), 4.2), dpi=120)
+    axes = np.atleast_1d(fig.subplots(1, len(metrics)))  # no pyplot: no global backend
     styles = ("--", ":", "-.", (0, (5, 1)))
-    for i, (label, value) in enumerate(references or []):
-        ax.axhline(value, color="k", ls=styles[i % len(styles)], lw=1.0, label=label)
-    ax.set_xlabel("training episodes")
-    ax.set_ylabel("evaluation return (mean +- s.e.)")
+    for ax, metric in zip(axes, metrics, strict=True):
+        mean_key, se_key = _CURVE_KEYS[metric]
+        for name, g in summary.items():
+            x = np.asarray(g["episodes"], dtype=float)
+            m = np.array([np.nan if v is None else v for v in g[mean_key]], dtype=float)
+            s = np.array([np.nan if v is None else v for v in g[se_key]], dtype=float)
+            (line,) = ax.plot(x, m, lw=1.6, label=f"{name} (n={g['runs']})")
+            ax.fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.2)
+        lines = [(label, value) for m_name, label, value in references or [] if m_name == metric]
+        for i, (label, value) in enumerate(lines):
+            ax.axhline(value, color="k", ls=styles[i % len(styles)], lw=1.0, label=label)
+        ax.set_xlabel("training episodes")
+        ax.set_ylabel(f"{METRICS[metric][1]} (mean +- s.e.)")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
     if title:
-        ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best")
+        fig.suptitle(title)
     fig.tight_layout()
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
@@ -150,16 +189,21 @@ def plot_comparison(summary: dict, out_path: Path, title: str | None = None,
 
 def register_plot(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "plot", help="mean and standard error of the evaluation return across run folders",
-        description="One curve per algorithm (or --group-by field); PNG, SVG and JSON.")
+        "plot", help="mean and standard error of the evaluation curves across run folders",
+        description="One curve per algorithm (or --group-by field), one panel per --metric; "
+                    "PNG, SVG and JSON.")
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     p.add_argument("--out", default="comparison.png", help="output path (.png; .svg and .json "
                    "are written beside it)")
     p.add_argument("--group-by", default="algo", help="config field that names a curve")
     p.add_argument("--title", default=None)
-    p.add_argument("--reference", action="append", metavar="[LABEL=]VALUE",
-                   help="a horizontal reference line, e.g. oracle=3.1 (the scripted oracle's "
-                        "mean return on the evaluation courses); repeat for several")
+    p.add_argument("--metric", nargs="+", choices=tuple(METRICS), default=["return"],
+                   help="the panels: evaluation return, distance travelled (m), success rate")
+    p.add_argument("--reference", action="append", metavar="[METRIC:][LABEL=]VALUE",
+                   help="a horizontal reference line on the panel of METRIC (default: the "
+                        "first --metric), e.g. oracle=3.1 or distance:action0=1.1 (the "
+                        "scripted oracle's or action 0's figure on the evaluation courses); "
+                        "repeat for several")
     p.add_argument("--reference-label", default="oracle",
                    help="label of a --reference given without one")
     p.set_defaults(func=cmd_plot)
@@ -168,14 +212,18 @@ def register_plot(subparsers: argparse._SubParsersAction) -> None:
 def cmd_plot(args: argparse.Namespace) -> int:
     curves = [read_run_curve(Path(d), args.group_by) for d in args.run_dirs]
     summary = aggregate(curves)
-    references = parse_references(args.reference, args.reference_label)
-    written = plot_comparison(summary, Path(args.out), args.title, references)
+    metrics = tuple(args.metric)
+    references = parse_references(args.reference, args.reference_label, metrics[0])
+    written = plot_comparison(summary, Path(args.out), args.title, references, metrics)
     json_path = Path(args.out).with_suffix(".json")
     json_path.write_text(json.dumps(summary, indent=1) + "\n")
     for name, g in summary.items():
         success = g["final_success_rate"]
         success_text = ("no success signal" if success is None else
                         f"success rate {success:.0%} +- {g['final_success_rate_stderr']:.0%}")
+        if g["final_distance_m"] is not None:
+            success_text += (f", distance {g['final_distance_m']:.3f} +- "
+                             f"{g['final_distance_stderr_m']:.3f} m")
         print(f"{name}: n={g['runs']} final mean {g['final_mean']:.4g} +- "
               f"{g['final_stderr']:.2g} (s.e.), {success_text} at {g['episodes'][-1]:.0f} "
               f"episodes")
