@@ -159,6 +159,32 @@ def _mean_se(values: list[float]) -> tuple[float, float]:
     return statistics.mean(values), se
 
 
+def print_status(args: argparse.Namespace) -> int:
+    """Per run folder of --task under --root: episodes against --episodes, training hours,
+    the pace and what is left at that pace, the latest and the best evaluation."""
+    runs = sorted(args.root.glob(f"{args.task}-*-s*/metrics.csv"))
+    if not runs:
+        print(f"no runs of {args.task} under {args.root}")
+        return 0
+    for path in runs:
+        rows = read_metrics(path)
+        last = rows[-1]
+        evals = [r for r in rows if math.isfinite(r.get("eval_return_mean", math.nan))]
+        episodes, wall_h = int(last["episodes"]), float(last["wall_s"]) / 3600.0
+        left_h = (args.episodes - episodes) * wall_h / episodes if episodes else math.nan
+        line = (f"{path.parent.name}: {episodes}/{args.episodes} episodes, {wall_h:.2f} h, "
+                f"{episodes / wall_h if wall_h else math.nan:.0f} episodes/h, "
+                f"{max(left_h, 0.0):.2f} h left at this pace")
+        if evals:
+            e = evals[-1]
+            best = max(evals, key=lambda r: r["eval_distance_mean_m"])
+            line += (f"; eval at {int(e['episodes'])}: distance {e['eval_distance_mean_m']:.2f} m"
+                     f", success {e['eval_success_rate']:.2f}; best distance "
+                     f"{best['eval_distance_mean_m']:.2f} m at {int(best['episodes'])}")
+        print(line)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--task", default="UnevenSteppingStones")
@@ -179,7 +205,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--figures", type=Path, default=Path("docs/figures"))
     p.add_argument("--json", type=Path, default=Path("docs/results/campaign.json"))
     p.add_argument("--train-only", action="store_true", help="stop after step 1")
+    p.add_argument("--status", action="store_true",
+                   help="print where each run of --task stands (from its metrics.csv) and stop")
     args = p.parse_args(argv)
+    if args.status:
+        return print_status(args)
     args.root.mkdir(parents=True, exist_ok=True)
     check_disjoint(args, args.episodes)
 
