@@ -185,6 +185,39 @@ def print_status(args: argparse.Namespace) -> int:
     return 0
 
 
+def markdown_report(data: dict) -> str:
+    """The campaign's results (the --json file) as Markdown, per task: every run's final policy
+    on the final courses, the oracle's and action 0's figures there, and PI-ARS minus ARS seed
+    by seed."""
+    out = []
+    for task in sorted({r["task"] for r in data.get("runs", [])}):
+        runs = sorted((r for r in data["runs"] if r["task"] == task),
+                      key=lambda r: (r["algo"] != "piars", r["seed"]))
+        first = runs[0]
+        out += [f"**{task}**: {first['directions']} directions, top {first['top']}, step size "
+                f"{first['step_size']}, noise {first['noise_std']}; final policies on "
+                f"{data['settings'][task]['final_episodes']} courses never trained on", "",
+                "| algo | seed | training episodes | final distance, m | final success rate "
+                "| core-hours |", "|---|---|---|---|---|---|"]
+        out += [f"| {r['algo']} | {r['seed']} | {r['episodes']} | {r['final_distance_m']:.3f} "
+                f"| {r['final_success_rate']:.2f} | {r['core_hours']:.2f} |" for r in runs]
+        for name, ref in data.get("references", {}).get(task, {}).items():
+            final = ref["final"]
+            out.append(f"| {name} | | | {final['distance_mean_m']:.3f} | "
+                       f"{final['success_rate']:.2f} | |")
+        by = {(r["algo"], r["seed"]): r for r in runs}
+        for paired in (p for p in data.get("paired", []) if p["task"] == task):
+            per_seed = ", ".join(
+                f"{by['piars', s]['final_distance_m'] - by['ars_e2e', s]['final_distance_m']:+.3f}"
+                for s in paired["seeds"])
+            out += ["", f"PI-ARS minus ARS over seeds {paired['seeds']}: distance "
+                    f"{paired['distance_diff_mean']:+.3f} +- {paired['distance_diff_se']:.3f} m "
+                    f"(s.e.; per seed {per_seed}), success rate "
+                    f"{paired['success_diff_mean']:+.3f} +- {paired['success_diff_se']:.3f}."]
+        out.append("")
+    return "\n".join(out) + ("\n" if out else "")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--task", default="UnevenSteppingStones")
@@ -207,9 +240,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-only", action="store_true", help="stop after step 1")
     p.add_argument("--status", action="store_true",
                    help="print where each run of --task stands (from its metrics.csv) and stop")
+    p.add_argument("--report", action="store_true",
+                   help="print the --json file's results as Markdown tables and stop")
     args = p.parse_args(argv)
     if args.status:
         return print_status(args)
+    if args.report:
+        print(markdown_report(json.loads(args.json.read_text())), end="")
+        return 0
     args.root.mkdir(parents=True, exist_ok=True)
     check_disjoint(args, args.episodes)
 

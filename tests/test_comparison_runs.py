@@ -44,3 +44,29 @@ def test_campaign_status_reads_progress_and_evaluations_from_the_run_folders(tmp
     assert out.startswith("UnevenSteppingStones-piars_quick-s0: 2500/5000 episodes, 1.25 h, "
                           "2000 episodes/h, 1.25 h left at this pace")
     assert "eval at 2500: distance 1.30 m, success 0.00; best distance 1.60 m at 2000" in out
+
+
+def test_campaign_report_tables_every_run_the_references_and_the_paired_difference():
+    module = _script("campaign")
+
+    def run(algo, seed, distance, success):
+        return {"task": "T", "algo": algo, "seed": seed, "episodes": 5000, "directions": 16,
+                "top": 8, "step_size": 0.02, "noise_std": 0.02, "final_distance_m": distance,
+                "final_success_rate": success, "core_hours": 2.5}
+
+    data = {"runs": [run("ars_e2e", 0, 1.0, 0.0), run("piars", 0, 1.5, 0.1),
+                     run("ars_e2e", 1, 2.0, 0.0), run("piars", 1, 2.1, 0.0)],
+            "paired": [{"task": "T", "distance_diff_mean": 0.3, "distance_diff_se": 0.2,
+                        "success_diff_mean": 0.05, "success_diff_se": 0.05, "seeds": [0, 1]}],
+            "references": {"T": {"oracle": {"final": {"distance_mean_m": 9.6,
+                                                      "success_rate": 1.0}}}},
+            "settings": {"T": {"final_episodes": 50}}}
+    lines = module.markdown_report(data).splitlines()
+    assert lines[0].startswith("**T**: 16 directions, top 8, step size 0.02, noise 0.02; "
+                               "final policies on 50 courses")
+    rows = [line for line in lines if line.startswith("| ") and "---" not in line][1:]
+    assert rows[:2] == ["| piars | 0 | 5000 | 1.500 | 0.10 | 2.50 |",
+                        "| piars | 1 | 5000 | 2.100 | 0.00 | 2.50 |"]  # PI-ARS first
+    assert rows[4] == "| oracle | | | 9.600 | 1.00 | |"
+    assert ("PI-ARS minus ARS over seeds [0, 1]: distance +0.300 +- 0.200 m (s.e.; per seed "
+            "+0.500, +0.100), success rate +0.050 +- 0.050.") in lines
