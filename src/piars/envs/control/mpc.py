@@ -15,6 +15,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import osqp
 import scipy.sparse as sp
@@ -159,6 +160,89 @@ def rotation_roll_pitch(roll_rad: float, pitch_rad: float) -> np.ndarray:
     )
 
 
+@numba.njit(cache=True, nogil=True)
+def _condensed_qp(roll, pitch, feet, w0, v0, com_height_m, desired, gravity, mg, linear_acc,
+                  inv_inertia_body, w_pos, w_vel, t_pos, t_vel, s_pos, s_vel, k_dt, q_take,
+                  step_pair, col_pair, diag_pos, regularization):
+    """The condensed QP's P (upper triangle, OSQP's CSC order) and q for one contact pattern,
+    in closed form (docs/CONTROLLER_MATH.md): compiled, since it is dozens of small array
+    operations per solve. `desired` is (roll, pitch, yaw rate, height, vx, vy); forces are in
+    units of m*g."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp_ = math.cos(pitch), math.sin(pitch)
+    tp = math.tan(pitch)
+    rot = np.array([[cp, sp_ * sr, sp_ * cr], [0.0, cr, -sr], [-sp_, cp * sr, cp * cr]])
+    inv_inertia = np.zeros((3, 3))  # world-frame inverse inertia, R diag(I^-1) R^T
+    for i in range(3):
+        for j in range(3):
+            inv_inertia[i, j] = (rot[i, 0] * inv_inertia_body[0] * rot[j, 0]
+                                 + rot[i, 1] * inv_inertia_body[1] * rot[j, 1]
+                                 + rot[i, 2] * inv_inertia_body[2] * rot[j, 2])
+    # Accelerations per unit force: rows 0-2 angular (I^-1 [r]x), 3-5 linear; `pos_rows` is
+    # what the angle and position rows see (the Euler-rate map E of the angular rows).
+    acc = np.zeros((6, 12))
+    for leg in range(4):
+        rx, ry, rz = feet[leg, 0], feet[leg, 1], feet[leg, 2]
+        for i in range(3):
+            a0, a1, a2 = inv_inertia[i, 0], inv_inertia[i, 1], inv_inertia[i, 2]
+            acc[i, 3 * leg] = mg * (a1 * rz - a2 * ry)
+            acc[i, 3 * leg + 1] = mg * (a2 * rx - a0 * rz)
+            acc[i, 3 * leg + 2] = mg * (a0 * ry - a1 * rx)
+            acc[3 + i, 3 * leg + i] = linear_acc
+    pos_rows = acc.copy()
+    for c in range(12):
+        pos_rows[0, c] = acc[0, c] / cp
+        pos_rows[2, c] = tp * acc[0, c] + acc[2, c]
+    g_pos = np.zeros((12, 12))  # pos_rows^T diag(w_pos) pos_rows, and the same for acc
+    g_vel = np.zeros((12, 12))
+    for a in range(12):
+        for b in range(12):
+            sum_pos = 0.0
+            sum_vel = 0.0
+            for r in range(6):
+                sum_pos += pos_rows[r, a] * w_pos[r] * pos_rows[r, b]
+                sum_vel += acc[r, a] * w_vel[r] * acc[r, b]
+            g_pos[a, b] = sum_pos
+            g_vel[a, b] = sum_vel
+    # Free response (zero forces) minus the desired trajectory at the end of each step,
+    # weighted.
+    h = k_dt.shape[0]
+    des_roll, des_pitch, des_yaw_rate, des_height, des_vx, des_vy = (
+        desired[0], desired[1], desired[2], desired[3], desired[4], desired[5])
+    e_pos = np.empty((h, 6))
+    e_vel = np.empty((h, 6))
+    for k in range(h):
+        t = k_dt[k]
+        e_pos[k, 0] = (roll + t * (w0[0] / cp) - des_roll) * w_pos[0]
+        e_pos[k, 1] = (pitch + t * w0[1] - des_pitch) * w_pos[1]
+        e_pos[k, 2] = t * (tp * w0[0] + w0[2] - des_yaw_rate) * w_pos[2]
+        e_pos[k, 3] = t * (v0[0] - des_vx) * w_pos[3]
+        e_pos[k, 4] = t * (v0[1] - des_vy) * w_pos[4]
+        e_pos[k, 5] = (com_height_m + t * v0[2] - 0.5 * gravity * t * t - des_height) * w_pos[5]
+        e_vel[k, 0] = w0[0] * w_vel[0]
+        e_vel[k, 1] = w0[1] * w_vel[1]
+        e_vel[k, 2] = (w0[2] - des_yaw_rate) * w_vel[2]
+        e_vel[k, 3] = (v0[0] - des_vx) * w_vel[3]
+        e_vel[k, 4] = (v0[1] - des_vy) * w_vel[4]
+        e_vel[k, 5] = (v0[2] - gravity * t) * w_vel[5]
+    m_pos = e_pos @ pos_rows  # (h, 12)
+    m_vel = e_vel @ acc
+    q_full = (t_pos @ m_pos + t_vel @ m_vel).ravel()
+    qvec = np.empty(q_take.shape[0])
+    for a in range(q_take.shape[0]):
+        qvec[a] = 2.0 * q_full[q_take[a]]
+    # P = 2 (S_pos (x) G_pos + S_vel (x) G_vel) + alpha I, only the variables' entries.
+    g_pos_flat = g_pos.ravel()
+    g_vel_flat = g_vel.ravel()
+    px = np.empty(step_pair.shape[0])
+    for e in range(step_pair.shape[0]):
+        px[e] = 2.0 * (s_pos[step_pair[e]] * g_pos_flat[col_pair[e]]
+                       + s_vel[step_pair[e]] * g_vel_flat[col_pair[e]])
+    for e in diag_pos:
+        px[e] += regularization
+    return px, qvec
+
+
 class _QPInstance:
     """One OSQP problem for a fixed number of stance leg-steps (fixed sparsity pattern)."""
 
@@ -250,16 +334,8 @@ class ConvexMPC:
         self._w_pos = weights[0:6].copy()
         self._w_vel = weights[6:12].copy()
         self._reg = p.force_regularization * self._mg**2
-        # Accelerations per unit force (m*g units): rows 0-2 angular, 3-5 linear. _pos_rows
-        # holds what the angle and position rows see: E times the angular rows, the linear ones.
-        self._acc = np.zeros((6, 3 * NUM_LEGS))
-        for leg in range(NUM_LEGS):
-            self._acc[3:6, 3 * leg : 3 * leg + 3] = np.eye(3) * (self._mg / p.mass_kg)
-        self._pos_rows = np.zeros((6, 3 * NUM_LEGS))
-        self._skew = np.zeros((NUM_LEGS, 3, 3))
-        self._pos_rows[3:6] = self._acc[3:6]
-        self._err_pos = np.zeros((h, 6))
-        self._err_vel = np.zeros((h, 6))
+        # Linear acceleration per unit force (m*g units): g.
+        self._linear_acc = self._mg / p.mass_kg
         self._patterns: dict[bytes, _Pattern] = {}
         self._a_cont = np.zeros((STATE_DIM, STATE_DIM))
         self._a_cont[3:6, 9:12] = np.eye(3)
@@ -429,61 +505,16 @@ class ConvexMPC:
             self._instances[qp_pattern.num_forces] = inst
 
         # --- condensed QP in closed form ---
-        roll, pitch = state.roll_rad, state.pitch_rad
-        cp = math.cos(pitch)
-        tp = math.tan(pitch)
-        rot = rotation_roll_pitch(roll, pitch)
-        inv_inertia_yaw = (rot * self._inv_inertia_body) @ rot.T
-        # Angular acceleration per unit force (m*g units): I_w^-1 [r_i]x for each lever arm.
-        r = feet
-        skew = self._skew
-        skew[:, 0, 1] = -r[:, 2]
-        skew[:, 0, 2] = r[:, 1]
-        skew[:, 1, 0] = r[:, 2]
-        skew[:, 1, 2] = -r[:, 0]
-        skew[:, 2, 0] = -r[:, 1]
-        skew[:, 2, 1] = r[:, 0]
-        acc = self._acc
-        acc[0:3] = np.matmul(inv_inertia_yaw, skew).transpose(1, 0, 2).reshape(3, -1)
-        acc[0:3] *= self._mg
-        # Angle rows see the Euler-rate map E of the angular acceleration.
-        pos_rows = self._pos_rows
-        pos_rows[0] = acc[0] / cp
-        pos_rows[1] = acc[1]
-        pos_rows[2] = tp * acc[0] + acc[2]
-        g_pos = (pos_rows.T * self._w_pos) @ pos_rows  # (12, 12)
-        g_vel = (acc.T * self._w_vel) @ acc
-
-        # Free response (zero forces) minus the desired trajectory at the end of each step.
-        k_dt = self._k_dt
-        w0 = np.asarray(state.angular_velocity_yaw, dtype=np.float64)
-        v0 = np.asarray(state.com_velocity_yaw, dtype=np.float64)
-        g = p.gravity_mps2
-        e_pos = self._err_pos
-        e_vel = self._err_vel
-        e_pos[:, 0] = roll + k_dt * (w0[0] / cp) - desired.roll_rad
-        e_pos[:, 1] = pitch + k_dt * w0[1] - desired.pitch_rad
-        e_pos[:, 2] = k_dt * (tp * w0[0] + w0[2] - desired.yaw_rate_radps)
-        e_pos[:, 3] = k_dt * (v0[0] - des_v[0])
-        e_pos[:, 4] = k_dt * (v0[1] - des_v[1])
-        e_pos[:, 5] = state.com_height_m + k_dt * v0[2] - 0.5 * g * k_dt**2
-        e_pos[:, 5] -= desired.com_height_m
-        e_vel[:, 0] = w0[0]
-        e_vel[:, 1] = w0[1]
-        e_vel[:, 2] = w0[2] - desired.yaw_rate_radps
-        e_vel[:, 3] = v0[0] - des_v[0]
-        e_vel[:, 4] = v0[1] - des_v[1]
-        e_vel[:, 5] = v0[2] - g * k_dt
-        q_full = self._t_pos @ ((e_pos * self._w_pos) @ pos_rows)
-        q_full += self._t_vel @ ((e_vel * self._w_vel) @ acc)
-        qvec = q_full.ravel().take(qp_pattern.q_take)
-        qvec *= 2.0
-        # P = 2 (S_pos (x) G_pos + S_vel (x) G_vel) + alpha I, only the variables' entries.
         pat = qp_pattern
-        px = self._s_pos.take(pat.step_pair) * g_pos.ravel().take(pat.col_pair)
-        px += self._s_vel.take(pat.step_pair) * g_vel.ravel().take(pat.col_pair)
-        px *= 2.0
-        px[pat.diag_pos] += self._reg
+        px, qvec = _condensed_qp(
+            state.roll_rad, state.pitch_rad, feet,
+            np.asarray(state.angular_velocity_yaw, dtype=np.float64),
+            np.asarray(state.com_velocity_yaw, dtype=np.float64), float(state.com_height_m),
+            np.array([desired.roll_rad, desired.pitch_rad, desired.yaw_rate_radps,
+                      desired.com_height_m, des_v[0], des_v[1]]),
+            p.gravity_mps2, self._mg, self._linear_acc, self._inv_inertia_body, self._w_pos,
+            self._w_vel, self._t_pos, self._t_vel, self._s_pos, self._s_vel, self._k_dt,
+            pat.q_take, pat.step_pair, pat.col_pair, pat.diag_pos, self._reg)
 
         steps_idx, legs_idx = qp_pattern.steps_idx, qp_pattern.legs_idx
         if self._have_prev:
