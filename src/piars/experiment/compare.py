@@ -29,11 +29,11 @@ from piars.errors import ConfigError
 from piars.experiment.logger import read_metrics
 
 GRID_POINTS = 200
-# --metric name -> (metrics.csv column, axis label)
+# --metric name -> (axis label, the summary's keys of its mean and standard-error curves)
 METRICS = {
-    "return": ("eval_return_mean", "evaluation return"),
-    "distance": ("eval_distance_mean_m", "distance travelled, m"),
-    "success": ("eval_success_rate", "success rate"),
+    "return": ("evaluation return", "mean", "stderr"),
+    "distance": ("distance travelled, m", "distance_mean_m", "distance_stderr_m"),
+    "success": ("success rate", "success_rate_mean", "success_rate_stderr"),
 }
 
 
@@ -45,10 +45,6 @@ class RunCurve:
     returns: np.ndarray   # mean evaluation return there
     successes: np.ndarray  # success rate there (NaN: no success signal, or an older run)
     distances_m: np.ndarray  # mean distance travelled there (NaN: an older run)
-
-    def metric(self, name: str) -> np.ndarray:
-        return {"return": self.returns, "distance": self.distances_m,
-                "success": self.successes}[name]
 
 
 def _config_field(config: dict, dotted: str) -> str:
@@ -145,10 +141,6 @@ def parse_references(values: list[str] | None, default_label: str = "oracle",
     return references
 
 
-_CURVE_KEYS = {"return": ("mean", "stderr"), "distance": ("distance_mean_m", "distance_stderr_m"),
-               "success": ("success_rate_mean", "success_rate_stderr")}
-
-
 def plot_comparison(summary: dict, out_path: Path, title: str | None = None,
                     references: list[tuple[str, str, float]] | None = None,
                     metrics: tuple[str, ...] = ("return",)) -> list[Path]:
@@ -160,7 +152,7 @@ def plot_comparison(summary: dict, out_path: Path, title: str | None = None,
     axes = np.atleast_1d(fig.subplots(1, len(metrics)))  # no pyplot: no global backend
     styles = ("--", ":", "-.", (0, (5, 1)))
     for ax, metric in zip(axes, metrics, strict=True):
-        mean_key, se_key = _CURVE_KEYS[metric]
+        axis_label, mean_key, se_key = METRICS[metric]
         for name, g in summary.items():
             x = np.asarray(g["episodes"], dtype=float)
             m = np.array([np.nan if v is None else v for v in g[mean_key]], dtype=float)
@@ -171,7 +163,7 @@ def plot_comparison(summary: dict, out_path: Path, title: str | None = None,
         for i, (label, value) in enumerate(lines):
             ax.axhline(value, color="k", ls=styles[i % len(styles)], lw=1.0, label=label)
         ax.set_xlabel("training episodes")
-        ax.set_ylabel(f"{METRICS[metric][1]} (mean +- s.e.)")
+        ax.set_ylabel(f"{axis_label} (mean +- s.e.)")
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize="small")
     if title:
