@@ -3,9 +3,9 @@
 Runs the trot gait scheduler at the MPC rate (every 4 ms) over a few gait cycles with a smoothly
 varying walking state and moving feet, and prints median and p90 of build, solve and total time.
 Run with one BLAS thread:  OPENBLAS_NUM_THREADS=1 python benchmarks/mpc_speed.py
-"build" is the model, discretisation and condensing up to the OSQP call; "solve" is OSQP's
-update (with its refactorisation) plus the iterations; "total" is their sum (wall clock), "cpu"
-the thread CPU time of the whole call (robust to other processes on a shared machine).
+"build" is the model, discretisation and condensing up to the QP solver's call; "solve" is the
+solver's update (with its factorisation) plus the iterations; "total" is their sum (wall
+clock), "cpu" the thread CPU time of the whole call (robust to other processes on a shared machine).
 """
 
 from __future__ import annotations
@@ -100,9 +100,10 @@ def random_inputs(num_calls: int, seed: int):
 
 VARIANTS = {
     "default": {},
+    "osqp": {"qp_solver": "osqp"},
     "resetup": {"max_qp_instances": 1},
-    "scaling10": {"osqp_scaling": 10},
-    "eps_rel1e-4": {"eps_rel": 1e-4},
+    "osqp_scaling10": {"qp_solver": "osqp", "osqp_scaling": 10},
+    "osqp_eps_rel1e-4": {"qp_solver": "osqp", "eps_rel": 1e-4},
 }
 
 
@@ -122,7 +123,7 @@ def summarize(name: str, build: list, solve: list, cpu: list, iters: list) -> No
             f"p99 {np.percentile(v, 99):.3f} ms   mean {v.mean():.3f} ms"
         )
     print(
-        f"  OSQP iterations: median {np.median(iters):.0f}, p90 {np.percentile(iters, 90):.0f}, "
+        f"  solver iterations: median {np.median(iters):.0f}, p90 {np.percentile(iters, 90):.0f}, "
         f"max {max(iters)}"
     )
 
@@ -233,7 +234,9 @@ def main() -> None:
     if args.components:
         component_times()
     if args.accuracy:
-        exact = ConvexMPC(MPCParams(eps_abs=1e-9, eps_rel=1e-9, max_iter=200000))
+        exact = ConvexMPC(
+            MPCParams(qp_solver="osqp", eps_abs=1e-9, eps_rel=1e-9, max_iter=200000)
+        )
         f_exact = [exact.solve(*x).forces_yaw for x in inputs]
         for name in names:
             err = np.array(forces[name]) - np.array(f_exact)

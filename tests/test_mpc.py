@@ -12,6 +12,7 @@ from piars.envs.control.mpc import (
     MPCState,
     rotation_roll_pitch,
 )
+from piars.envs.control.qp_backends import QP_SOLVERS
 from piars.errors import ConfigError
 
 PARAMS = MPCParams()
@@ -66,8 +67,9 @@ def check_constraints(forces: np.ndarray, stance: np.ndarray, tol_n: float = 1e-
     assert np.all(forces[~on] == 0.0)
 
 
-def test_standing_supports_weight() -> None:
-    mpc = ConvexMPC()
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_standing_supports_weight(solver: str) -> None:
+    mpc = ConvexMPC(MPCParams(qp_solver=solver))
     sol = mpc.solve(standing_state(), desired(), FEET, all_stance())
     assert sol.ok, sol.status
     total = sol.forces_yaw.sum(axis=0)
@@ -80,9 +82,10 @@ def test_standing_supports_weight() -> None:
     check_constraints(sol.plan_forces_yaw, all_stance())
 
 
-def test_condensing_matches_a_rollout_least_squares() -> None:
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_condensing_matches_a_rollout_least_squares(solver: str) -> None:
     """Unconstrained optimum of a cost built by rolling the discrete model out step by step."""
-    mpc = ConvexMPC(MPCParams(eps_abs=1e-8, eps_rel=1e-8, max_iter=100000))
+    mpc = ConvexMPC(MPCParams(qp_solver=solver, eps_abs=1e-8, eps_rel=1e-8, max_iter=100000))
     state = standing_state(
         roll_rad=0.03,
         pitch_rad=-0.02,
@@ -173,9 +176,10 @@ def test_inertia_rotation_convention() -> None:
     np.testing.assert_allclose(r, ry @ rx, atol=1e-12)
 
 
-def test_forces_satisfy_constraints_on_trot_states() -> None:
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_forces_satisfy_constraints_on_trot_states(solver: str) -> None:
     rng = np.random.default_rng(0)
-    mpc = ConvexMPC()
+    mpc = ConvexMPC(MPCParams(qp_solver=solver))
     sched = GaitScheduler(TROT)
     for k in range(60):
         t = 0.013 * k
@@ -198,8 +202,9 @@ def test_forces_satisfy_constraints_on_trot_states() -> None:
         np.testing.assert_array_equal(sol.forces_yaw, sol.plan_forces_yaw[0])
 
 
-def test_swing_legs_get_exactly_zero() -> None:
-    mpc = ConvexMPC()
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_swing_legs_get_exactly_zero(solver: str) -> None:
+    mpc = ConvexMPC(MPCParams(qp_solver=solver))
     schedule = all_stance()
     schedule[:, [1, 2]] = False  # FL and RR swing: a trot diagonal
     sol = mpc.solve(standing_state(), desired(), FEET, schedule)
@@ -209,8 +214,9 @@ def test_swing_legs_get_exactly_zero() -> None:
     assert sol.forces_yaw[:, 2].sum() == pytest.approx(MG, rel=0.05)
 
 
-def test_forward_velocity_command_pushes_forward() -> None:
-    mpc = ConvexMPC()
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_forward_velocity_command_pushes_forward(solver: str) -> None:
+    mpc = ConvexMPC(MPCParams(qp_solver=solver))
     sol = mpc.solve(
         standing_state(), desired(com_velocity_yaw=np.array([0.5, 0.0])), FEET, all_stance()
     )
@@ -220,8 +226,9 @@ def test_forward_velocity_command_pushes_forward() -> None:
     assert abs(total[1]) < 0.2 * total[0]
 
 
-def test_lateral_velocity_command_pushes_sideways() -> None:
-    mpc = ConvexMPC()
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_lateral_velocity_command_pushes_sideways(solver: str) -> None:
+    mpc = ConvexMPC(MPCParams(qp_solver=solver))
     sol = mpc.solve(
         standing_state(), desired(com_velocity_yaw=np.array([0.0, -0.4])), FEET, all_stance()
     )
@@ -229,8 +236,9 @@ def test_lateral_velocity_command_pushes_sideways() -> None:
     assert sol.forces_yaw.sum(axis=0)[1] < -0.02 * MG
 
 
-def test_attitude_errors_give_restoring_moments() -> None:
-    mpc = ConvexMPC()
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_attitude_errors_give_restoring_moments(solver: str) -> None:
+    mpc = ConvexMPC(MPCParams(qp_solver=solver))
     sol = mpc.solve(standing_state(roll_rad=0.1), desired(), FEET, all_stance())
     assert sol.ok
     assert net_moment(sol.forces_yaw)[0] < -1.0
@@ -244,8 +252,9 @@ def test_attitude_errors_give_restoring_moments() -> None:
     assert net_moment(sol.forces_yaw)[2] > 0.5
 
 
-def test_height_error_changes_vertical_force() -> None:
-    mpc = ConvexMPC()
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_height_error_changes_vertical_force(solver: str) -> None:
+    mpc = ConvexMPC(MPCParams(qp_solver=solver))
     low = mpc.solve(standing_state(com_height_m=0.40), desired(), FEET, all_stance())
     high = mpc.solve(standing_state(com_height_m=0.50), desired(), FEET, all_stance())
     assert low.ok and high.ok
@@ -253,22 +262,25 @@ def test_height_error_changes_vertical_force() -> None:
     assert high.forces_yaw[:, 2].sum() < MG * 0.9
 
 
-def test_horizon_schedule_changes_the_solution() -> None:
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_horizon_schedule_changes_the_solution(solver: str) -> None:
     constant = all_stance()
     constant[:, [1, 2]] = False
     varying = constant.copy()
     varying[4:, [1, 2]] = True  # FL/RR touch down after 0.1 s
     varying[6:, [0, 3]] = False  # and FR/RL lift off
-    a = ConvexMPC().solve(standing_state(roll_rad=0.05), desired(), FEET, constant)
-    b = ConvexMPC().solve(standing_state(roll_rad=0.05), desired(), FEET, varying)
+    params = MPCParams(qp_solver=solver)
+    a = ConvexMPC(params).solve(standing_state(roll_rad=0.05), desired(), FEET, constant)
+    b = ConvexMPC(params).solve(standing_state(roll_rad=0.05), desired(), FEET, varying)
     assert a.ok and b.ok
     assert np.abs(a.forces_yaw - b.forces_yaw).max() > 1.0
     assert np.all(b.plan_forces_yaw[6:, [0, 3]] == 0.0)
     assert np.all(b.plan_forces_yaw[4:, [1, 2], 2] > 0.0)
 
 
-def test_non_finite_input_gives_not_ok() -> None:
-    mpc = ConvexMPC()
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_non_finite_input_gives_not_ok(solver: str) -> None:
+    mpc = ConvexMPC(MPCParams(qp_solver=solver))
     bad = standing_state(com_velocity_yaw=np.array([np.nan, 0.0, 0.0]))
     sol = mpc.solve(bad, desired(), FEET, all_stance())
     assert not sol.ok and "non-finite" in sol.status
@@ -281,14 +293,17 @@ def test_non_finite_input_gives_not_ok() -> None:
     assert mpc.solve(standing_state(), desired(), FEET, all_stance()).ok
 
 
-def test_no_stance_leg_is_not_a_failure() -> None:
-    sol = ConvexMPC().solve(standing_state(), desired(), FEET, np.zeros((H, 4), dtype=bool))
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_no_stance_leg_is_not_a_failure(solver: str) -> None:
+    mpc = ConvexMPC(MPCParams(qp_solver=solver))
+    sol = mpc.solve(standing_state(), desired(), FEET, np.zeros((H, 4), dtype=bool))
     assert sol.ok
     assert np.all(sol.forces_yaw == 0.0)
 
 
-def test_warm_start_reduces_iterations_and_reset() -> None:
-    mpc = ConvexMPC()
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_warm_start_reduces_iterations_and_reset(solver: str) -> None:
+    mpc = ConvexMPC(MPCParams(qp_solver=solver))
     args = (
         standing_state(roll_rad=0.05),
         desired(com_velocity_yaw=np.array([0.3, 0.0])),
@@ -368,11 +383,62 @@ def test_composite_inertia_constant_matches_the_urdf() -> None:
 
 def test_unsolved_qp_gives_not_ok_without_raising() -> None:
     # One ADMM iteration cannot converge from a cold start: the status is reported, not raised.
-    mpc = ConvexMPC(MPCParams(max_iter=1))
+    mpc = ConvexMPC(MPCParams(qp_solver="osqp", max_iter=1))
     sol = mpc.solve(standing_state(roll_rad=0.1), desired(), FEET, all_stance())
     assert not sol.ok
     assert sol.status == "maximum iterations reached"
     assert np.all(sol.forces_yaw == 0.0)
+    # The active-set solver needs several iterations when constraints bind.
+    mpc = ConvexMPC(MPCParams(qp_solver="daqp", max_iter=1))
+    hard = standing_state(roll_rad=0.3, angular_velocity_yaw=np.array([2.0, 0.0, 0.0]))
+    sol = mpc.solve(hard, desired(com_velocity_yaw=np.array([1.5, 1.0])), FEET, all_stance())
+    assert not sol.ok
+    assert sol.status.startswith("daqp exit flag")
+    assert np.all(sol.forces_yaw == 0.0)
+
+
+def test_solvers_agree_on_random_trot_states() -> None:
+    """DAQP (exact) and OSQP at tight tolerances plan the same forces, active bounds included."""
+    rng = np.random.default_rng(3)
+    daqp_mpc = ConvexMPC(MPCParams(qp_solver="daqp"))
+    osqp_mpc = ConvexMPC(MPCParams(qp_solver="osqp", eps_abs=1e-9, eps_rel=1e-9, max_iter=200000))
+    sched = GaitScheduler(TROT)
+    active = 0
+    for k in range(40):
+        sched.update(0.013 * k, sched.desired_leg_states == 0)
+        schedule = sched.contact_schedule(H, PARAMS.dt_s)
+        state = standing_state(
+            roll_rad=rng.uniform(-0.2, 0.2),
+            pitch_rad=rng.uniform(-0.2, 0.2),
+            com_velocity_yaw=rng.uniform(-1.0, 1.0, 3),
+            angular_velocity_yaw=rng.uniform(-1.5, 1.5, 3),
+        )
+        des = desired(com_velocity_yaw=rng.uniform(-1.0, 1.0, 2))
+        a = daqp_mpc.solve(state, des, FEET, schedule)
+        b = osqp_mpc.solve(state, des, FEET, schedule)
+        assert a.ok and b.ok, (a.status, b.status)
+        np.testing.assert_allclose(a.plan_forces_yaw, b.plan_forces_yaw, atol=0.01)  # N
+        fz = a.plan_forces_yaw[..., 2][schedule]
+        active += int(np.any(np.isclose(fz, PARAMS.fz_min_factor * MG)))
+    assert active >= 5  # the comparison covered solutions with active bounds
+
+
+def test_daqp_recovers_from_a_stale_warm_start() -> None:
+    """A warm start that marks every constraint active (infeasible as a working set) still
+    gives the cold start's solution."""
+    from piars.envs.control.qp_backends import DaqpStanceQP
+
+    rng = np.random.default_rng(0)
+    qp = DaqpStanceQP(8, PARAMS)
+    m = rng.normal(size=(24, 24))
+    p = m @ m.T + np.eye(24)
+    rows, cols = np.tril_indices(24)
+    q = 10.0 * rng.normal(size=24)
+    cold = qp.solve(p[rows, cols], q, np.zeros(24), np.zeros(40))
+    for stale in (-np.ones(40), np.ones(40)):
+        warm = qp.solve(p[rows, cols], q, np.zeros(24), stale)
+        assert cold.ok and warm.ok
+        np.testing.assert_allclose(warm.x, cold.x, atol=1e-9)
 
 
 # --- closed loop on a rigid body ------------------------------------------------------------

@@ -17,15 +17,12 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-import osqp
-import scipy.sparse as sp
 
+from piars.envs.control.qp_backends import QP_SOLVERS, ROWS_PER_FORCE, StanceQP, make_stance_qp
 from piars.errors import ConfigError
 
 NUM_LEGS = 4
 STATE_DIM = 13
-_ROWS_PER_FORCE = 5  # fz bounds, then the four faces of the friction pyramid
-_OSQP_INF = 1e30
 # Whole-body inertia about the whole-body CoM of laikago_toes_zup.urdf in the standing pose
 # (abduction 0, hip 0.67, knee -1.25), diagonal part, computed from the URDF link inertias with
 # the parallel-axis theorem (docs/CONTROLLER_MATH.md). The off-diagonal Ixz is -0.069.
@@ -49,16 +46,19 @@ class MPCParams:
     fz_min_factor: float = 0.1  # times m*g, per stance leg
     fz_max_factor: float = 10.0
     gravity_mps2: float = 9.81  # must match the simulator's gravity
+    # The QP solver (piars.envs.control.qp_backends): "daqp", a dense active-set solver, exact
+    # and several times faster here; or "osqp", ADMM to the tolerances below.
+    qp_solver: str = "daqp"
     # OSQP tolerances, on forces in units of m*g. The relative one matters when the state
     # error is large (docs/BENCHMARKS.md: 1e-4 left up to 19 N of step-0 net force error
     # on poorly warm-started states, 1e-5 under 3 N).
     eps_abs: float = 1e-4
     eps_rel: float = 1e-5
-    max_iter: int = 4000
+    max_iter: int = 4000  # either solver's iteration limit
     polishing: bool = False
     osqp_scaling: int = 1  # Ruiz iterations; the variables are already normalised (m*g units)
     # "stance": only the forces of legs in stance at each step are variables (preferred).
-    # OSQP problems kept, one per number of stance leg-steps; 1 means a fresh setup whenever
+    # Solver workspaces kept, one per number of stance leg-steps; 1 means a fresh setup whenever
     # that number changes.
     max_qp_instances: int = 8
 
@@ -71,6 +71,11 @@ class MPCParams:
             "gravity_mps2": self.gravity_mps2,
             "eps_abs": self.eps_abs,
         }
+        if self.qp_solver not in QP_SOLVERS:
+            raise ConfigError(
+                f"MPCParams.qp_solver must be one of {', '.join(QP_SOLVERS)}, "
+                f"got {self.qp_solver!r}"
+            )
         for name, value in positive.items():
             if not (np.isfinite(value) and value > 0.0):
                 raise ConfigError(f"MPCParams.{name} must be a positive number, got {value!r}")
@@ -243,45 +248,6 @@ def _condensed_qp(roll, pitch, feet, w0, v0, com_height_m, desired, gravity, mg,
     return px, qvec
 
 
-class _QPInstance:
-    """One OSQP problem for a fixed number of stance leg-steps (fixed sparsity pattern)."""
-
-    def __init__(self, num_forces: int, params: MPCParams) -> None:
-        n = 3 * num_forces
-        self.num_forces = num_forces
-        self.n = n
-        # Column-major upper triangle of a dense symmetric P equals the row-major lower one.
-        _, tril_j = np.tril_indices(n)
-        self.p_indices = tril_j.astype(np.int64)
-        self.p_indptr = np.concatenate(([0], np.cumsum(np.arange(1, n + 1)))).astype(np.int64)
-
-        mu = params.friction_coeff
-        block = np.array(
-            [
-                [0.0, 0.0, 1.0],
-                [-1.0, 0.0, mu],
-                [1.0, 0.0, mu],
-                [0.0, -1.0, mu],
-                [0.0, 1.0, mu],
-            ]
-        )
-        a_mat = sp.kron(sp.identity(num_forces, format="csc"), sp.csc_matrix(block), format="csc")
-        a_mat.sort_indices()
-        block_l = np.array([params.fz_min_factor, 0.0, 0.0, 0.0, 0.0])
-        block_u = np.array([params.fz_max_factor, _OSQP_INF, _OSQP_INF, _OSQP_INF, _OSQP_INF])
-        self.l = np.tile(block_l, num_forces)
-        self.u = np.tile(block_u, num_forces)
-        self.a_mat = a_mat
-        self.solver: osqp.OSQP | None = None
-
-    def setup(self, px: np.ndarray, q: np.ndarray, settings: dict) -> None:
-        """First problem of this size: OSQP's scaling is computed from real data."""
-        p_mat = sp.csc_matrix((px, self.p_indices, self.p_indptr), shape=(self.n, self.n))
-        solver = osqp.OSQP()
-        solver.setup(p_mat, q, self.a_mat, self.l, self.u, **settings)
-        self.solver = solver
-
-
 class _Pattern:
     """Index maps for one contact schedule: which (step, leg) forces are variables, and where
     each entry of the upper triangle of their P comes from."""
@@ -308,7 +274,7 @@ class _Pattern:
 
 
 class ConvexMPC:
-    """Stance-force MPC. One instance per robot; keeps its OSQP problems and warm start."""
+    """Stance-force MPC. One instance per robot; keeps its QP solvers and warm start."""
 
     def __init__(self, params: MPCParams | None = None) -> None:
         self.params = params if params is not None else MPCParams()
@@ -344,21 +310,10 @@ class ConvexMPC:
         for leg in range(NUM_LEGS):
             self._b_cont[9:12, 3 * leg : 3 * leg + 3] = np.eye(3) / p.mass_kg
 
-        self._settings = {
-            "verbose": False,
-            "warm_starting": True,
-            "polishing": p.polishing,
-            "eps_abs": p.eps_abs,
-            "eps_rel": p.eps_rel,
-            "max_iter": p.max_iter,
-            "adaptive_rho_interval": 25,
-            "check_termination": 5,
-            "scaling": p.osqp_scaling,
-        }
-        self._instances: dict[int, _QPInstance] = {}
+        self._instances: dict[int, StanceQP] = {}
         # Previous solution, per (step, leg): forces in units of m*g, and the 5 duals.
         self._prev_z = np.zeros((h, NUM_LEGS, 3))
-        self._prev_y = np.zeros((h, NUM_LEGS, _ROWS_PER_FORCE))
+        self._prev_y = np.zeros((h, NUM_LEGS, ROWS_PER_FORCE))
         self._prev_on = np.zeros((h, NUM_LEGS), dtype=bool)
         self._have_prev = False
         self.reset()
@@ -501,7 +456,7 @@ class ConvexMPC:
         if inst is None:
             if len(self._instances) >= p.max_qp_instances:
                 del self._instances[next(iter(self._instances))]
-            inst = _QPInstance(qp_pattern.num_forces, p)
+            inst = make_stance_qp(qp_pattern.num_forces, p)
             self._instances[qp_pattern.num_forces] = inst
 
         # --- condensed QP in closed form ---
@@ -527,28 +482,18 @@ class ConvexMPC:
             y_ws = self._prev_y[steps_idx, legs_idx].ravel()
         else:
             z_ws = qp_pattern.cold_z.ravel()
-            y_ws = np.zeros(qp_pattern.num_forces * _ROWS_PER_FORCE)
+            y_ws = np.zeros(qp_pattern.num_forces * ROWS_PER_FORCE)
         t_build = time.perf_counter()
 
         try:
-            if inst.solver is None:
-                inst.setup(px, qvec, self._settings)
-            else:
-                inst.solver.update(Px=px, q=qvec)
-            inst.solver.warm_start(x=z_ws, y=y_ws)
-            result = inst.solver.solve(raise_error=False)
+            result = inst.solve(px, qvec, z_ws, y_ws)
         except Exception as exc:  # never raise on a numerical failure
             self._have_prev = False
-            return self._failure(f"osqp error: {exc}", t0, t_build - t0)
+            return self._failure(f"{p.qp_solver} error: {exc}", t0, t_build - t0)
         t_end = time.perf_counter()
-        info = result.info
-        status = str(info.status)
+        status = result.status
         z = result.x
-        ok = info.status_val == osqp.SolverStatus.OSQP_SOLVED or (
-            info.status_val == osqp.SolverStatus.OSQP_SOLVED_INACCURATE
-            and np.isfinite(info.prim_res)
-            and info.prim_res < 100.0 * p.eps_abs
-        )
+        ok = result.ok
         if ok and not np.isfinite(z).all():
             ok = False
             status = "non-finite solution"
@@ -560,15 +505,15 @@ class ConvexMPC:
                 status=status,
                 build_time_s=t_build - t0,
                 solve_time_s=t_end - t_build,
-                iterations=int(info.iter),
+                iterations=result.iterations,
             )
 
         num_forces = qp_pattern.num_forces
         z3 = z.reshape(num_forces, 3)
         self._prev_y[:] = 0.0
-        self._prev_y[steps_idx, legs_idx] = result.y.reshape(num_forces, _ROWS_PER_FORCE)
+        self._prev_y[steps_idx, legs_idx] = result.y.reshape(num_forces, ROWS_PER_FORCE)
         self._prev_on[:] = pattern.stance
-        # The warm start keeps OSQP's iterate; the output is projected onto the bounds and the
+        # The warm start keeps the solver's iterate; the output is projected onto the bounds and the
         # friction pyramid, which removes the solver's small (< 1e-3 m*g) violations.
         self._prev_z[:] = 0.0
         self._prev_z[steps_idx, legs_idx] = z3
@@ -587,5 +532,5 @@ class ConvexMPC:
             build_time_s=t_build - t0,
             solve_time_s=t_end - t_build,
             plan_forces_yaw=plan,
-            iterations=int(info.iter),
+            iterations=result.iterations,
         )

@@ -1,0 +1,169 @@
+"""The stance-force QP's two solvers behind one interface.
+
+Both solve  min 1/2 z'Pz + q'z  s.t.  fz_min <= fz <= fz_max  and the friction pyramid
+|fx|, |fy| <= mu fz, for `num_forces` stance forces z (units of m*g). P arrives as the values of
+its upper triangle in OSQP's CSC order (the row-major lower triangle, P being symmetric).
+
+- `OsqpStanceQP`: OSQP, a sparse ADMM solver, warm-started with the previous primal and dual
+  iterates and accurate to its tolerances (eps_abs, eps_rel).
+- `DaqpStanceQP`: DAQP (Arnstrom, Bemporad and Axehill 2022), a dense dual active-set solver,
+  exact up to round-off and warm-started with the previous active set, read from the signs of
+  the previous duals. On these problems (up to 120 variables) it is several times faster than
+  OSQP: `benchmarks/mpc_speed.py --variants default,osqp`, figures in docs/BENCHMARKS.md.
+
+Duals follow OSQP's sign convention in both: negative where a lower bound is active, positive
+where an upper one is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
+import daqp
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+if TYPE_CHECKING:
+    from piars.envs.control.mpc import MPCParams
+
+ROWS_PER_FORCE = 5  # fz bounds, then the four faces of the friction pyramid
+QP_SOLVERS = ("daqp", "osqp")
+_INF = 1e30
+# DAQP's constraint flags (daqp's types.h): ACTIVE, and LOWER for "the lower bound is active".
+_DAQP_ACTIVE = 1
+_DAQP_LOWER = 2
+_DAQP_DUAL_ACTIVE = 1e-9  # |dual| above which a constraint counts as active (units of m*g)
+
+
+@dataclass
+class QPResult:
+    x: np.ndarray  # (3 num_forces,) forces in units of m*g
+    y: np.ndarray  # (5 num_forces,) duals, OSQP's sign convention
+    ok: bool
+    status: str
+    iterations: int
+
+
+class StanceQP(Protocol):
+    """One problem size (number of stance forces); keeps its solver workspace between calls."""
+
+    num_forces: int
+
+    def solve(self, px: np.ndarray, q: np.ndarray, z_ws: np.ndarray, y_ws: np.ndarray) -> QPResult:
+        """Solve for new P (upper-triangle values) and q, warm-started from z_ws and y_ws."""
+        ...
+
+
+def stance_constraints(
+    num_forces: int, params: MPCParams
+) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:
+    """A (CSC, 5 rows per force), l and u of the force bounds and friction pyramids."""
+    mu = params.friction_coeff
+    block = np.array(
+        [
+            [0.0, 0.0, 1.0],
+            [-1.0, 0.0, mu],
+            [1.0, 0.0, mu],
+            [0.0, -1.0, mu],
+            [0.0, 1.0, mu],
+        ]
+    )
+    a_mat = sp.kron(sp.identity(num_forces, format="csc"), sp.csc_matrix(block), format="csc")
+    a_mat.sort_indices()
+    block_l = np.array([params.fz_min_factor, 0.0, 0.0, 0.0, 0.0])
+    block_u = np.array([params.fz_max_factor, _INF, _INF, _INF, _INF])
+    return a_mat, np.tile(block_l, num_forces), np.tile(block_u, num_forces)
+
+
+def make_stance_qp(num_forces: int, params: MPCParams) -> StanceQP:
+    """The solver that `params.qp_solver` names, for `num_forces` stance forces."""
+    if params.qp_solver == "daqp":
+        return DaqpStanceQP(num_forces, params)
+    return OsqpStanceQP(num_forces, params)
+
+
+class OsqpStanceQP:
+    def __init__(self, num_forces: int, params: MPCParams) -> None:
+        n = 3 * num_forces
+        self.num_forces = num_forces
+        self._n = n
+        _, tril_j = np.tril_indices(n)
+        self._p_indices = tril_j.astype(np.int64)
+        self._p_indptr = np.concatenate(([0], np.cumsum(np.arange(1, n + 1)))).astype(np.int64)
+        self._a_mat, self._l, self._u = stance_constraints(num_forces, params)
+        self._eps_abs = params.eps_abs
+        self._settings = {
+            "verbose": False,
+            "warm_starting": True,
+            "polishing": params.polishing,
+            "eps_abs": params.eps_abs,
+            "eps_rel": params.eps_rel,
+            "max_iter": params.max_iter,
+            "adaptive_rho_interval": 25,
+            "check_termination": 5,
+            "scaling": params.osqp_scaling,
+        }
+        self._solver: osqp.OSQP | None = None
+
+    def solve(self, px: np.ndarray, q: np.ndarray, z_ws: np.ndarray, y_ws: np.ndarray) -> QPResult:
+        if self._solver is None:
+            # First problem of this size: OSQP's scaling is computed from real data.
+            p_mat = sp.csc_matrix((px, self._p_indices, self._p_indptr), shape=(self._n, self._n))
+            solver = osqp.OSQP()
+            solver.setup(p_mat, q, self._a_mat, self._l, self._u, **self._settings)
+            self._solver = solver
+        else:
+            self._solver.update(Px=px, q=q)
+        self._solver.warm_start(x=z_ws, y=y_ws)
+        result = self._solver.solve(raise_error=False)
+        info = result.info
+        ok = info.status_val == osqp.SolverStatus.OSQP_SOLVED or (
+            info.status_val == osqp.SolverStatus.OSQP_SOLVED_INACCURATE
+            and np.isfinite(info.prim_res)
+            and info.prim_res < 100.0 * self._eps_abs
+        )
+        return QPResult(result.x, result.y, ok, str(info.status), int(info.iter))
+
+
+class DaqpStanceQP:
+    def __init__(self, num_forces: int, params: MPCParams) -> None:
+        n = 3 * num_forces
+        self.num_forces = num_forces
+        a_mat, lower, upper = stance_constraints(num_forces, params)
+        self._a_dense = np.ascontiguousarray(a_mat.toarray())
+        self._lower = lower
+        self._upper = upper
+        # Flat positions in the dense H of the upper-triangle values (and their mirror).
+        rows, cols = np.tril_indices(n)
+        self._tril_flat = rows * n + cols
+        self._triu_flat = cols * n + rows
+        self._h = np.zeros((n, n))
+        self._sense = np.zeros(ROWS_PER_FORCE * num_forces, dtype=np.intc)
+        self._iter_limit = params.max_iter
+
+    def solve(self, px: np.ndarray, q: np.ndarray, z_ws: np.ndarray, y_ws: np.ndarray) -> QPResult:
+        h = self._h.reshape(-1)
+        h[self._triu_flat] = px
+        h[self._tril_flat] = px
+        sense = self._sense
+        sense[:] = 0
+        sense[y_ws > _DAQP_DUAL_ACTIVE] = _DAQP_ACTIVE
+        sense[y_ws < -_DAQP_DUAL_ACTIVE] = _DAQP_ACTIVE | _DAQP_LOWER
+        q = np.ascontiguousarray(q)
+        # The functional call: a fresh factorisation of H costs less than daqp.Model.update(H=...),
+        # which took several times longer in daqp 0.11.
+        x, _, flag, info = daqp.solve(
+            self._h, q, self._a_dense, self._upper, self._lower, sense, iter_limit=self._iter_limit
+        )
+        if flag < 0 and sense.any():
+            # A stale warm start can be infeasible or cycle; the cold start is the fallback.
+            sense[:] = 0
+            x, _, flag, info = daqp.solve(
+                self._h, q, self._a_dense, self._upper, self._lower, sense,
+                iter_limit=self._iter_limit,
+            )
+        ok = flag == 1
+        status = "solved" if ok else f"daqp exit flag {flag}"
+        return QPResult(np.array(x), np.array(info["lam"]), ok, status, int(info["iterations"]))
