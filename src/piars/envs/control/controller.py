@@ -295,17 +295,20 @@ class LocomotionController:
         error = (self.heading_ref_rad - yaw + np.pi) % (2.0 * np.pi) - np.pi
         limit = cfg.max_heading_error_rad
         if abs(error) > limit:  # anti-windup: never chase more than `limit` of lost heading
-            error = float(np.clip(error, -limit, limit))
+            error = min(limit, max(-limit, error))
             self.heading_ref_rad = yaw + error
         self.desired_yaw_rate_radps = float(cmd[19]) + cfg.heading_gain_per_s * error
+        # Plain floats: numpy calls on two-element arrays cost more than the arithmetic.
         ki = cfg.attitude_integral_gain_per_s * dt
-        self.attitude_correction_rad += ki * (cmd[17:19] - s.rpy_rad[:2])
-        np.clip(self.attitude_correction_rad, -cfg.max_attitude_correction_rad,
-                cfg.max_attitude_correction_rad, out=self.attitude_correction_rad)
+        limit = cfg.max_attitude_correction_rad
+        correction = self.attitude_correction_rad
+        for axis in range(2):
+            value = float(correction[axis]) + ki * (float(cmd[17 + axis]) - float(s.rpy_rad[axis]))
+            correction[axis] = min(limit, max(-limit, value))
         self.height_correction_m += cfg.height_integral_gain_per_s * dt * (
-            cmd[16] - self.com_height_m)
+            float(cmd[16]) - self.com_height_m)
         limit = cfg.max_height_correction_m
-        self.height_correction_m = float(np.clip(self.height_correction_m, -limit, limit))
+        self.height_correction_m = min(limit, max(-limit, float(self.height_correction_m)))
 
     def _solve_mpc(self, roll, pitch, rot_rp, feet, s: SensorReadings) -> str | None:
         cmd = self.command
