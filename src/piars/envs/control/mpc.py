@@ -152,17 +152,13 @@ class MPCSolution:
     iterations: int = 0
 
 
+@numba.njit(cache=True, nogil=True)
 def rotation_roll_pitch(roll_rad: float, pitch_rad: float) -> np.ndarray:
-    """R = Ry(pitch) Rx(roll): the yaw frame from the base frame (Rz Ry Rx with yaw = 0)."""
+    """R = Ry(pitch) Rx(roll): the yaw frame from the base frame (Rz Ry Rx with yaw = 0).
+    Compiled, so that `_condensed_qp` calls the same function."""
     cr, sr = math.cos(roll_rad), math.sin(roll_rad)
     cp, sp_ = math.cos(pitch_rad), math.sin(pitch_rad)
-    return np.array(
-        [
-            [cp, sp_ * sr, sp_ * cr],
-            [0.0, cr, -sr],
-            [-sp_, cp * sr, cp * cr],
-        ]
-    )
+    return np.array([[cp, sp_ * sr, sp_ * cr], [0.0, cr, -sr], [-sp_, cp * sr, cp * cr]])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -173,10 +169,9 @@ def _condensed_qp(roll, pitch, feet, w0, v0, com_height_m, desired, gravity, mg,
     in closed form (docs/CONTROLLER_MATH.md): compiled, since it is dozens of small array
     operations per solve. `desired` is (roll, pitch, yaw rate, height, vx, vy); forces are in
     units of m*g."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp_ = math.cos(pitch), math.sin(pitch)
+    cp = math.cos(pitch)
     tp = math.tan(pitch)
-    rot = np.array([[cp, sp_ * sr, sp_ * cr], [0.0, cr, -sr], [-sp_, cp * sr, cp * cr]])
+    rot = rotation_roll_pitch(roll, pitch)
     inv_inertia = np.zeros((3, 3))  # world-frame inverse inertia, R diag(I^-1) R^T
     for i in range(3):
         for j in range(3):
