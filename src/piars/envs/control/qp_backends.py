@@ -18,15 +18,12 @@ where an upper one is.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import daqp
 import numpy as np
 import osqp
 import scipy.sparse as sp
-
-if TYPE_CHECKING:
-    from piars.envs.control.mpc import MPCParams
 
 ROWS_PER_FORCE = 5  # fz bounds, then the four faces of the friction pyramid
 QP_SOLVERS = ("daqp", "osqp")
@@ -35,6 +32,21 @@ _INF = 1e30
 _DAQP_ACTIVE = 1
 _DAQP_LOWER = 2
 _DAQP_DUAL_ACTIVE = 1e-9  # |dual| above which a constraint counts as active (units of m*g)
+
+
+class QPParams(Protocol):
+    """What the solvers read from `piars.envs.control.mpc.MPCParams` (which has these fields;
+    a protocol, so that this module does not import the MPC's)."""
+
+    qp_solver: str
+    friction_coeff: float
+    fz_min_factor: float  # times m*g, per stance force
+    fz_max_factor: float
+    eps_abs: float
+    eps_rel: float
+    max_iter: int
+    polishing: bool
+    osqp_scaling: int
 
 
 @dataclass
@@ -57,7 +69,7 @@ class StanceQP(Protocol):
 
 
 def stance_constraints(
-    num_forces: int, params: MPCParams
+    num_forces: int, params: QPParams
 ) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:
     """A (CSC, 5 rows per force), l and u of the force bounds and friction pyramids."""
     mu = params.friction_coeff
@@ -77,7 +89,7 @@ def stance_constraints(
     return a_mat, np.tile(block_l, num_forces), np.tile(block_u, num_forces)
 
 
-def make_stance_qp(num_forces: int, params: MPCParams) -> StanceQP:
+def make_stance_qp(num_forces: int, params: QPParams) -> StanceQP:
     """The solver that `params.qp_solver` names, for `num_forces` stance forces."""
     if params.qp_solver == "daqp":
         return DaqpStanceQP(num_forces, params)
@@ -85,7 +97,7 @@ def make_stance_qp(num_forces: int, params: MPCParams) -> StanceQP:
 
 
 class OsqpStanceQP:
-    def __init__(self, num_forces: int, params: MPCParams) -> None:
+    def __init__(self, num_forces: int, params: QPParams) -> None:
         n = 3 * num_forces
         self.num_forces = num_forces
         self._n = n
@@ -128,7 +140,7 @@ class OsqpStanceQP:
 
 
 class DaqpStanceQP:
-    def __init__(self, num_forces: int, params: MPCParams) -> None:
+    def __init__(self, num_forces: int, params: QPParams) -> None:
         n = 3 * num_forces
         self.num_forces = num_forces
         a_mat, lower, upper = stance_constraints(num_forces, params)
