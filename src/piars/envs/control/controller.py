@@ -352,10 +352,9 @@ class LocomotionController:
                                     - self.config.touchdown_depth_m])
             landing = rot_rp.T @ landing_yaw
             phase = min(1.0, float(self.gait.normalized_phase[leg]) / fraction)
-            args = (phase, self.liftoff_base[leg], landing, float(self.swing_height_m[leg]),
-                    up_base)
-            targets[leg] = swing.swing_foot_position(*args)
-            velocities[leg] = swing.swing_foot_velocity(*args, duration)
+            targets[leg], velocities[leg] = swing.swing_foot_state(
+                phase, self.liftoff_base[leg], landing, float(self.swing_height_m[leg]),
+                up_base, duration)
         self.swing_targets_base = targets
         newly_lost = lost & ~self._was_lost
         self._lost_targets[newly_lost] = feet[newly_lost] - self.config.reach_down_m * up_base

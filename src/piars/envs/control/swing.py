@@ -14,17 +14,20 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from piars.errors import ConfigError
 
 
+@numba.njit(cache=True, nogil=True)
 def _smoothstep(x: float) -> tuple[float, float]:
     """Quintic 10x^3 - 15x^4 + 6x^5 and its derivative on [0, 1]."""
     x2 = x * x
     return x2 * x * (10.0 + x * (-15.0 + 6.0 * x)), 30.0 * x2 * (1.0 - x) ** 2
 
 
+@numba.njit(cache=True, nogil=True)
 def _profile(
     phase: float,
     liftoff: np.ndarray,
@@ -33,14 +36,12 @@ def _profile(
     up: np.ndarray,
     horizontal_end_phase: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Position and d(position)/d(phase)."""
-    if not 0.0 < horizontal_end_phase <= 1.0:
-        raise ConfigError(f"horizontal_end_phase must lie in (0, 1], got {horizontal_end_phase!r}")
-    phase = min(max(float(phase), 0.0), 1.0)
-    # Plain floats: for 3-vectors they are several times faster than numpy calls.
-    x0, y0, z0 = (float(c) for c in liftoff)
-    x1, y1, z1 = (float(c) for c in landing)
-    ux, uy, uz = (float(c) for c in up)
+    """Position and d(position)/d(phase); compiled, since the controller calls it for every
+    swing leg at every update."""
+    phase = min(max(phase, 0.0), 1.0)
+    x0, y0, z0 = liftoff[0], liftoff[1], liftoff[2]
+    x1, y1, z1 = landing[0], landing[1], landing[2]
+    ux, uy, uz = up[0], up[1], up[2]
     norm = math.sqrt(ux * ux + uy * uy + uz * uz)
     ux, uy, uz = ux / norm, uy / norm, uz / norm
     dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
@@ -65,6 +66,30 @@ def _profile(
     return position, dposition
 
 
+def _checked_profile(phase, liftoff, landing, peak_height_m, up, horizontal_end_phase):
+    if not 0.0 < horizontal_end_phase <= 1.0:
+        raise ConfigError(f"horizontal_end_phase must lie in (0, 1], got {horizontal_end_phase!r}")
+    return _profile(float(phase), np.asarray(liftoff, dtype=np.float64),
+                    np.asarray(landing, dtype=np.float64), float(peak_height_m),
+                    np.asarray(up, dtype=np.float64), float(horizontal_end_phase))
+
+
+def swing_foot_state(
+    phase: float,
+    liftoff_base: np.ndarray,
+    landing_base: np.ndarray,
+    peak_height_m: float,
+    up_base: np.ndarray,
+    swing_duration_s: float,
+    horizontal_end_phase: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """`swing_foot_position` and `swing_foot_velocity` from one evaluation of the profile."""
+    position, d_dphase = _checked_profile(
+        phase, liftoff_base, landing_base, peak_height_m, up_base, horizontal_end_phase
+    )
+    return position, d_dphase / float(swing_duration_s)
+
+
 def swing_foot_position(
     phase: float,
     liftoff_base: np.ndarray,
@@ -77,7 +102,7 @@ def swing_foot_position(
 
     `up_base` is world up expressed in the base frame, R_world_from_base.T @ [0, 0, 1].
     """
-    return _profile(
+    return _checked_profile(
         phase, liftoff_base, landing_base, peak_height_m, up_base, horizontal_end_phase
     )[0]
 
@@ -92,7 +117,7 @@ def swing_foot_velocity(
     horizontal_end_phase: float = 1.0,
 ) -> np.ndarray:
     """Foot target velocity (3,) in the base frame, m/s (the phase advances at 1 / duration)."""
-    d_dphase = _profile(
+    d_dphase = _checked_profile(
         phase, liftoff_base, landing_base, peak_height_m, up_base, horizontal_end_phase
     )[1]
     return d_dphase / float(swing_duration_s)
