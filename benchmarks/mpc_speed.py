@@ -23,7 +23,7 @@ import numpy as np
 from piars.envs.control.gait import TROT, GaitScheduler, LegState
 from piars.envs.control.mpc import ConvexMPC, MPCDesired, MPCParams, MPCState
 from piars.envs.control.state_estimation import COMVelocityEstimator
-from piars.envs.control.swing import swing_foot_position, swing_foot_velocity
+from piars.envs.control.swing import swing_foot_state
 
 NOMINAL_FEET = np.array(
     [[0.17, -0.12, -0.45], [0.17, 0.12, -0.45], [-0.24, -0.12, -0.45], [-0.24, 0.12, -0.45]]
@@ -151,10 +151,7 @@ def component_times(repeats: int = 2000) -> None:
     pieces = {
         "GaitScheduler.update": gait_update,
         "GaitScheduler.contact_schedule": lambda: gait.contact_schedule(10, 0.025),
-        "swing_foot_position + velocity": lambda: (
-            swing_foot_position(0.3, liftoff, landing, 0.08, up),
-            swing_foot_velocity(0.3, liftoff, landing, 0.08, up, 0.2),
-        ),
+        "swing_foot_state": lambda: swing_foot_state(0.3, liftoff, landing, 0.08, up, 0.2),
         "COMVelocityEstimator.update": lambda: estimator.update(
             0.001, acc, rot, gyro, feet, feet_vel, stance
         ),

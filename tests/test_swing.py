@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from piars.envs.control.swing import swing_foot_position, swing_foot_velocity
+from piars.envs.control.swing import swing_foot_position, swing_foot_state
 from piars.errors import ConfigError
 
 LIFTOFF = np.array([-0.05, -0.12, -0.45])
@@ -60,7 +60,7 @@ def test_smooth_and_velocity_matches_finite_difference() -> None:
     duration = 0.2
     phases = np.linspace(0.0, 1.0, 4001)
     pos = np.array([swing_foot_position(p, LIFTOFF, LANDING, 0.08, UP) for p in phases])
-    vel = np.array([swing_foot_velocity(p, LIFTOFF, LANDING, 0.08, UP, duration) for p in phases])
+    vel = np.array([swing_foot_state(p, LIFTOFF, LANDING, 0.08, UP, duration)[1] for p in phases])
     dt = duration * (phases[1] - phases[0])
     fd = np.gradient(pos, dt, axis=0)
     np.testing.assert_allclose(vel[1:-1], fd[1:-1], atol=2e-3)

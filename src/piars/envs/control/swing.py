@@ -83,7 +83,8 @@ def swing_foot_state(
     swing_duration_s: float,
     horizontal_end_phase: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """`swing_foot_position` and `swing_foot_velocity` from one evaluation of the profile."""
+    """Foot target (3,) and its velocity (3,) in the base frame, m/s, from one evaluation of the
+    profile (the phase advances at 1 / swing_duration_s); see `swing_foot_position`."""
     position, d_dphase = _checked_profile(
         phase, liftoff_base, landing_base, peak_height_m, up_base, horizontal_end_phase
     )
@@ -106,18 +107,3 @@ def swing_foot_position(
         phase, liftoff_base, landing_base, peak_height_m, up_base, horizontal_end_phase
     )[0]
 
-
-def swing_foot_velocity(
-    phase: float,
-    liftoff_base: np.ndarray,
-    landing_base: np.ndarray,
-    peak_height_m: float,
-    up_base: np.ndarray,
-    swing_duration_s: float,
-    horizontal_end_phase: float = 1.0,
-) -> np.ndarray:
-    """Foot target velocity (3,) in the base frame, m/s (the phase advances at 1 / duration)."""
-    d_dphase = _checked_profile(
-        phase, liftoff_base, landing_base, peak_height_m, up_base, horizontal_end_phase
-    )[1]
-    return d_dphase / float(swing_duration_s)
