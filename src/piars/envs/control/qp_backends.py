@@ -152,30 +152,29 @@ class DaqpStanceQP:
         self._tril_flat = rows * n + cols
         self._triu_flat = cols * n + rows
         self._h = np.zeros((n, n))
+        self._h_flat = self._h.reshape(-1)  # a view: writing it fills H
         self._sense = np.zeros(ROWS_PER_FORCE * num_forces, dtype=np.intc)
         self._iter_limit = params.max_iter
 
+    def _daqp(self, q: np.ndarray) -> tuple:
+        # The functional call: a fresh factorisation of H costs less than daqp.Model.update(H=...),
+        # which took several times longer in daqp 0.11.
+        return daqp.solve(self._h, q, self._a_dense, self._upper, self._lower, self._sense,
+                          iter_limit=self._iter_limit)
+
     def solve(self, px: np.ndarray, q: np.ndarray, z_ws: np.ndarray, y_ws: np.ndarray) -> QPResult:
-        h = self._h.reshape(-1)
-        h[self._triu_flat] = px
-        h[self._tril_flat] = px
+        self._h_flat[self._triu_flat] = px
+        self._h_flat[self._tril_flat] = px
         sense = self._sense
         sense[:] = 0
         sense[y_ws > _DAQP_DUAL_ACTIVE] = _DAQP_ACTIVE
         sense[y_ws < -_DAQP_DUAL_ACTIVE] = _DAQP_ACTIVE | _DAQP_LOWER
         q = np.ascontiguousarray(q)
-        # The functional call: a fresh factorisation of H costs less than daqp.Model.update(H=...),
-        # which took several times longer in daqp 0.11.
-        x, _, flag, info = daqp.solve(
-            self._h, q, self._a_dense, self._upper, self._lower, sense, iter_limit=self._iter_limit
-        )
+        x, _, flag, info = self._daqp(q)
         if flag < 0 and sense.any():
             # A stale warm start can be infeasible or cycle; the cold start is the fallback.
             sense[:] = 0
-            x, _, flag, info = daqp.solve(
-                self._h, q, self._a_dense, self._upper, self._lower, sense,
-                iter_limit=self._iter_limit,
-            )
+            x, _, flag, info = self._daqp(q)
         ok = flag == 1
         status = "solved" if ok else f"daqp exit flag {flag}"
         return QPResult(np.array(x), np.array(info["lam"]), ok, status, int(info["iterations"]))
