@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from piars.envs.control import gait as gait_module
@@ -59,6 +60,71 @@ _ACTION_MID = 0.5 * (ACTION_LOW + ACTION_HIGH)
 _ACTION_HALF = 0.5 * (ACTION_HIGH - ACTION_LOW)
 # Nominal footholds: the standing pose's toes, in the base frame (x, y only).
 NOMINAL_FOOTHOLDS_XY = kinematics.foot_positions_base(STANDING_URDF)[:, :2].copy()
+
+
+# The per-update arithmetic of the legs, compiled: a Python loop over four legs with numpy
+# calls on 3-vectors cost about ten times as much. The operations and their order are those of
+# the numpy code they replaced (results identical to the last bit).
+@numba.njit(cache=True, nogil=True)
+def _swing_inputs(states, feet_base, rot_rp, landing_xy, landing_dz_m, ground_z_yaw_m,
+                  touchdown_depth_m, phases, fraction, reach_down_m, lost_targets_base,
+                  was_lost, swing_mask, landings_base, swing_phases, targets_base) -> bool:
+    """For each swing leg its landing target in the base frame and its trajectory phase; the
+    IK targets of the others (the lost-contact legs' reach-down point, the measured foot of the
+    stance legs). Returns False, clearing `was_lost`, when no leg is in swing or lost contact."""
+    active = False
+    for leg in range(4):
+        active = active or states[leg] == _SWING or states[leg] == _LOST
+    if not active:
+        was_lost[:] = False
+        return False
+    for leg in range(4):
+        state = states[leg]
+        swing_mask[leg] = state == _SWING
+        for i in range(3):
+            targets_base[leg, i] = feet_base[leg, i]
+        if state == _SWING:
+            x_yaw = landing_xy[leg, 0]
+            y_yaw = landing_xy[leg, 1]
+            z_yaw = ground_z_yaw_m + landing_dz_m[leg] - touchdown_depth_m
+            for i in range(3):  # R_rp^T landing_yaw
+                landings_base[leg, i] = (rot_rp[0, i] * x_yaw + rot_rp[1, i] * y_yaw
+                                         + rot_rp[2, i] * z_yaw)
+            phase = phases[leg] / fraction
+            swing_phases[leg] = phase if phase < 1.0 else 1.0  # Python's min(1.0, phase)
+        elif state == _LOST:
+            if not was_lost[leg]:  # push down from where the foot lost its contact
+                for i in range(3):
+                    lost_targets_base[leg, i] = feet_base[leg, i] - reach_down_m * rot_rp[2, i]
+            for i in range(3):
+                targets_base[leg, i] = lost_targets_base[leg, i]
+        was_lost[leg] = state == _LOST
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _write_motor_command(states, q, q_ik, jac, f_base, swing_kp, kp, q_des, qd_des,
+                         tau_ff) -> None:
+    """Stance legs: kp 0, hold the measured angles, tau = -J^T f_base. Swing and lost-contact
+    legs: swing kp, the IK angles, no feed-forward (`qd_des` of swing legs is already set; a
+    lost-contact leg gets 0)."""
+    for leg in range(4):
+        state = states[leg]
+        if state == _SWING or state == _LOST:
+            for i in range(3):
+                kp[3 * leg + i] = swing_kp
+                q_des[3 * leg + i] = q_ik[leg, i]
+                if state == _LOST:
+                    qd_des[3 * leg + i] = 0.0
+                tau_ff[3 * leg + i] = 0.0
+        else:
+            for i in range(3):
+                kp[3 * leg + i] = 0.0
+                q_des[3 * leg + i] = q[leg, i]
+                qd_des[3 * leg + i] = 0.0
+                tau_ff[3 * leg + i] = -(jac[leg, 0, i] * f_base[leg, 0]
+                                        + jac[leg, 1, i] * f_base[leg, 1]
+                                        + jac[leg, 2, i] * f_base[leg, 2])
 
 
 def decode_action(action: np.ndarray) -> np.ndarray:
@@ -165,6 +231,12 @@ class LocomotionController:
         self.foot_jacobians_base = np.zeros((4, 3, 3))
         self._lost_targets = np.zeros((4, 3))
         self._was_lost = np.zeros(4, dtype=bool)
+        # Work arrays of the swing legs' kernels, rewritten at every update.
+        self._swing_mask = np.zeros(4, dtype=bool)
+        self._swing_phases = np.zeros(4)
+        self._landings_base = np.zeros((4, 3))
+        self._swing_velocities_base = np.zeros((4, 3))
+        self._q_ik = np.zeros((4, 3))
         self.touchdown_positions_base = np.full((4, 3), np.nan)
         self.swing_targets_base = np.zeros((4, 3))
         self.heading_ref_rad: float | None = None
@@ -223,10 +295,8 @@ class LocomotionController:
             if failure is not None:
                 return failure
 
-        swing_legs = np.array([st == _SWING for st in states])
-        lost = np.array([st == _LOST for st in states])
-        self._swing_legs(swing_legs, lost, feet, jac, rot_rp, q)
-        self._stance_torques(states, jac, rot_rp, q)
+        self._swing_legs(feet, jac, rot_rp, q)
+        self._stance_torques(jac, rot_rp, q)
         return None
 
     # ------------------------------------------------------------- internals
@@ -254,17 +324,14 @@ class LocomotionController:
         self.gait.update(self.time_s, s.foot_contacts)
         return s
 
-    def _stance_torques(self, states, jac, rot_rp, q) -> None:
-        """Stance: tau = -J_yaw^T f_yaw = -J_base^T R_rp^T f_yaw, kp 0, motor damping kd."""
-        f_base = self.forces_yaw @ rot_rp  # rows: R_rp^T f for each leg
-        tau = -(np.transpose(jac, (0, 2, 1)) @ f_base[:, :, None]).reshape(12)
-        for leg in range(4):
-            if states[leg] in _STANCE_LIKE:
-                sl = slice(3 * leg, 3 * leg + 3)
-                self.kp[sl] = 0.0
-                self.q_des[sl] = q[leg]
-                self.qd_des[sl] = 0.0
-                self.tau_ff[sl] = tau[sl]
+    def _stance_torques(self, jac, rot_rp, q) -> None:
+        """The motor command of every leg: stance legs tau = -J_yaw^T f_yaw = -J_base^T R_rp^T
+        f_yaw, kp 0, motor damping kd; swing and lost-contact legs the PD targets that
+        `_swing_legs` left in `_q_ik` and `qd_des`."""
+        f_base = self.forces_yaw @ rot_rp  # rows: R_rp^T f for each leg (numpy: BLAS rounding)
+        _write_motor_command(self.gait.leg_states, q, self._q_ik,
+                             jac, f_base, float(self._swing_kp), self.kp, self.q_des,
+                             self.qd_des, self.tau_ff)
 
     def _update_desired_velocity(self) -> None:
         """Inverse Raibert: the CoM velocity at which the commanded footholds are neutral."""
@@ -332,46 +399,32 @@ class LocomotionController:
         self.forces_yaw = solution.forces_yaw
         return None
 
-    def _swing_legs(self, swing_legs, lost, feet, jac, rot_rp, q) -> None:
-        if not (swing_legs.any() or lost.any()):
-            self._was_lost[:] = False
-            return
-        up_base = rot_rp[2]  # world z in the base frame: R_world_from_base^T e_z (yaw-free)
-        targets = feet.copy()
-        velocities = np.zeros((4, 3))
+    def _swing_legs(self, feet, jac, rot_rp, q) -> None:
+        """Swing legs: trajectory -> leg IK -> PD targets (joint angles into `_q_ik`, rates into
+        `qd_des`); lost-contact legs reach down from where they lost it."""
+        targets = np.empty((4, 3))  # a new array: swing_targets_base keeps the last one
         ground_z_yaw = -self.com_height_m + TOE_RADIUS_M  # toe-centre height of the ground
         fraction = self.config.swing_trajectory_fraction
-        duration = self.gait.swing_duration_s * fraction
-        for leg in np.flatnonzero(swing_legs):
-            # The foothold is commanded in the yaw-aligned frame (horizontal offsets from the
-            # nominal foothold, height from the ground under the body), so a tilted body does
-            # not move it; measured, this is what keeps fast and sideways trots upright (with
-            # base-frame x, y, as in the reference, a 0.5 m/s sideways trot rolls over).
-            landing_yaw = np.array([self.landing_xy[leg, 0], self.landing_xy[leg, 1],
-                                    ground_z_yaw + self.landing_dz[leg]
-                                    - self.config.touchdown_depth_m])
-            landing = rot_rp.T @ landing_yaw
-            phase = min(1.0, float(self.gait.normalized_phase[leg]) / fraction)
-            targets[leg], velocities[leg] = swing.swing_foot_state(
-                phase, self.liftoff_base[leg], landing, float(self.swing_height_m[leg]),
-                up_base, duration)
+        # The foothold is commanded in the yaw-aligned frame (horizontal offsets from the
+        # nominal foothold, height from the ground under the body), so a tilted body does not
+        # move it; measured, this is what keeps fast and sideways trots upright (with base-frame
+        # x, y, as in the reference, a 0.5 m/s sideways trot rolls over).
+        if not _swing_inputs(self.gait.leg_states, feet, rot_rp, self.landing_xy,
+                             self.landing_dz, ground_z_yaw, self.config.touchdown_depth_m,
+                             self.gait.normalized_phase, fraction, self.config.reach_down_m,
+                             self._lost_targets, self._was_lost, self._swing_mask,
+                             self._landings_base, self._swing_phases, targets):
+            return
+        # Separate compiled calls (not one kernel calling the others): numba's cache would not
+        # see a change to a kernel of another module compiled into one of this module.
+        up_base = rot_rp[2]  # world z in the base frame: R_world_from_base^T e_z (yaw-free)
+        velocities = self._swing_velocities_base
+        swing.swing_foot_states(self._swing_phases, self.liftoff_base, self._landings_base,
+                                self.swing_height_m, up_base,
+                                self.gait.swing_duration_s * fraction, self._swing_mask,
+                                targets, velocities)
         self.swing_targets_base = targets
-        newly_lost = lost & ~self._was_lost
-        self._lost_targets[newly_lost] = feet[newly_lost] - self.config.reach_down_m * up_base
-        targets[lost] = self._lost_targets[lost]
-        self._was_lost[:] = lost
-        active = swing_legs | lost
         # Two Newton steps from the measured angles, the first with the Jacobian we have.
-        q_sol = kinematics.leg_inverse_kinematics(targets, q, iterations=2, tolerance_m=1e-4,
-                                                  initial_fk=(feet, jac))
-        for leg in np.flatnonzero(active):
-            sl = slice(3 * leg, 3 * leg + 3)
-            self.kp[sl] = self._swing_kp
-            self.q_des[sl] = q_sol[leg]
-            if swing_legs[leg]:  # qd_des = J^-1 v_foot
-                v = velocities[leg].tolist()
-                self.qd_des[sl] = kinematics.solve_damped(jac[leg], v[0], v[1], v[2], 1e-6)
-            else:
-                self.qd_des[sl] = 0.0
-            self.tau_ff[sl] = 0.0
-
+        kinematics.inverse_kinematics_into(targets, q, 2, 1e-4, feet, jac, self._q_ik)
+        # qd_des = J^-1 v_foot for the swinging legs.
+        kinematics.damped_joint_rates(jac, velocities, self._swing_mask, 1e-6, self.qd_des)

@@ -66,6 +66,30 @@ def _profile(
     return position, dposition
 
 
+@numba.njit(cache=True, nogil=True)
+def swing_foot_states(
+    phases: np.ndarray,
+    liftoff_base: np.ndarray,
+    landing_base: np.ndarray,
+    peak_heights_m: np.ndarray,
+    up_base: np.ndarray,
+    swing_duration_s: float,
+    legs: np.ndarray,
+    targets_base: np.ndarray,
+    velocities_base: np.ndarray,
+) -> None:
+    """`swing_foot_state` (horizontal end phase 1) of every leg where `legs` (bool (4,)) is set,
+    into rows of targets_base and velocities_base (4, 3); the other rows are left as they are.
+    Compiled, for the controller's update."""
+    for leg in range(legs.shape[0]):
+        if legs[leg]:
+            position, d_dphase = _profile(phases[leg], liftoff_base[leg], landing_base[leg],
+                                          peak_heights_m[leg], up_base, 1.0)
+            for i in range(3):
+                targets_base[leg, i] = position[i]
+                velocities_base[leg, i] = d_dphase[i] / swing_duration_s
+
+
 def _checked_profile(phase, liftoff, landing, peak_height_m, up, horizontal_end_phase):
     if not 0.0 < horizontal_end_phase <= 1.0:
         raise ConfigError(f"horizontal_end_phase must lie in (0, 1], got {horizontal_end_phase!r}")

@@ -224,4 +224,33 @@ def leg_inverse_kinematics(
     return out.reshape(NUM_LEGS, 3)
 
 
+def inverse_kinematics_into(
+    targets_base: np.ndarray,
+    q_initial: np.ndarray,
+    iterations: int,
+    tolerance_m: float,
+    positions_base: np.ndarray,
+    jacobians_base: np.ndarray,
+    out: np.ndarray,
+    damping: float = 1e-4,
+) -> None:
+    """`leg_inverse_kinematics` with the FK at q_initial given, into out (4, 3), without its
+    conversions: all arrays float64 and C-contiguous (targets (4, 3), q_initial (4, 3) or
+    (12,), positions (4, 3), jacobians (4, 3, 3))."""
+    _inverse_kinematics(targets_base, q_initial.reshape(12), iterations, tolerance_m, damping,
+                        positions_base, jacobians_base, True, out.reshape(12))
+
+
+@numba.njit(cache=True, nogil=True)
+def damped_joint_rates(jacobians_base: np.ndarray, foot_velocities_base: np.ndarray,
+                       legs: np.ndarray, damping: float, out: np.ndarray) -> None:
+    """Joint rates (J^T J + damping I)^-1 J^T v of each leg where `legs` (bool (4,)) is set,
+    into its three entries of out (12,); the others are left as they are."""
+    for leg in range(NUM_LEGS):
+        if legs[leg]:
+            v = foot_velocities_base[leg]
+            out[3 * leg], out[3 * leg + 1], out[3 * leg + 2] = solve_damped(
+                jacobians_base[leg], v[0], v[1], v[2], damping)
+
+
 _NO_FK = (np.zeros((NUM_LEGS, 3)), np.zeros((NUM_LEGS, 3, 3)))
