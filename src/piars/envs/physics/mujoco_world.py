@@ -57,6 +57,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco
+import numba
 import numpy as np
 
 import piars.envs.physics.mujoco_laikago as laikago_model
@@ -83,6 +84,91 @@ ROBOT_PREFIX = "laikago/"  # the robot's names in the world model
 _ALL_GROUPS = np.ones(6, dtype=np.uint8)
 _TERRAIN_GROUPS = np.zeros(6, dtype=np.uint8)
 _TERRAIN_GROUPS[laikago_model.TERRAIN_GEOM_GROUP] = 1
+
+# |x| below which 12 squares cannot overflow: set_motor_command's finiteness test then needs no
+# dot product (numpy's, whose result decides, is used above it).
+_SQUARES_SAFE = 1e150
+
+
+# Per-update reads and writes of the robot's state and motor command, compiled: as numpy
+# calls on arrays of 3 to 12 entries they cost several times more. Same operations in the same
+# order as the numpy code they replaced.
+@numba.njit(cache=True, nogil=True)
+def _read_base(qpos, qvel, free_qpos, free_qvel, position_world, quaternion_xyzw,
+               velocity_world) -> None:
+    """Base position, unit quaternion (x, y, z, w) and linear velocity of the free joint."""
+    for i in range(3):
+        position_world[i] = qpos[free_qpos + i]
+        velocity_world[i] = qvel[free_qvel + i]
+    w, x, y, z = qpos[free_qpos + 3], qpos[free_qpos + 4], qpos[free_qpos + 5], qpos[free_qpos + 6]
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    quaternion_xyzw[0] = x / norm
+    quaternion_xyzw[1] = y / norm
+    quaternion_xyzw[2] = z / norm
+    quaternion_xyzw[3] = w / norm
+
+
+@numba.njit(cache=True, nogil=True)
+def _read_joints(qpos, qvel, joint_qpos, joint_qvel, angles, velocities) -> None:
+    for i in range(joint_qpos.shape[0]):
+        angles[i] = qpos[joint_qpos[i]]
+        velocities[i] = qvel[joint_qvel[i]]
+
+
+@numba.njit(cache=True, nogil=True)
+def _read_contacts(contact_geom, contact_efc_address, efc_force, geom_role, elliptic,
+                   foot_contacts, foot_normal_forces_n, toe_contacts) -> tuple[bool, int]:
+    """Foot contacts and (elliptic cone) their normal forces, as `mj_contactForce` gives them:
+    the first efc force of the contact, 0 without one. Returns whether a robot geom other than
+    a toe or shank touches the world, and the number of toe contacts listed in `toe_contacts`
+    (for the pyramidal cone, whose forces the caller decodes with `mj_contactForce`)."""
+    body_contact = False
+    count = 0
+    for leg in range(4):
+        foot_contacts[leg] = False
+        foot_normal_forces_n[leg] = 0.0
+    for i in range(contact_geom.shape[0]):
+        role0 = geom_role[contact_geom[i, 0]]
+        role1 = geom_role[contact_geom[i, 1]]
+        body_contact = body_contact or role0 == -1 or role1 == -1
+        leg = max(role0, role1)  # a toe's leg (>= 0) wins over the world's -3
+        if leg >= 0:
+            foot_contacts[leg] = True
+            toe_contacts[count] = i
+            count += 1
+            if elliptic:
+                address = contact_efc_address[i]
+                foot_normal_forces_n[leg] += efc_force[address] if address >= 0 else 0.0
+    return body_contact, count
+
+
+@numba.njit(cache=True, nogil=True)
+def _motor_command(q_des, qd_des, kp, kd, tau_ff, strength, gain_scale, latency_s, motors,
+                   motor_act, gainprm, biasprm, act, ctrl, bias0) -> int:
+    """The actuator parameters of a hybrid command (module docstring). Returns 0 without
+    writing anything when bias0, q_des or kp has a non-finite entry, -1 when an entry is so
+    large that only the dot products can tell, 1 when written."""
+    n = motors.shape[0]
+    huge = False
+    for i in range(n):
+        bias0[i] = strength[i] * (gain_scale * kd[i] * qd_des[i] + tau_ff[i])
+        for value in (bias0[i], q_des[i], kp[i]):
+            if not math.isfinite(value):
+                return 0
+            huge = huge or abs(value) > _SQUARES_SAFE
+    if huge:
+        return -1
+    for i in range(n):
+        motor = motors[i]
+        s = strength[i]
+        gainprm[motor, 0] = s * gain_scale * kp[i]
+        biasprm[motor, 0] = bias0[i]
+        biasprm[motor, 1] = -s * gain_scale * kp[i]
+        biasprm[motor, 2] = -s * gain_scale * (kd[i] - kp[i] * latency_s)
+        act[motor_act[i]] = q_des[i]
+        ctrl[motor] = qd_des[i]
+    return 1
+
 
 
 def _yaw_quat_wxyz(yaw_rad: float) -> list[float]:
@@ -241,6 +327,14 @@ class MuJoCoWorld:
         m = self._spec.compile()
         d = mujoco.MjData(m)
         self.model, self.data = m, d
+        # Views of the arrays read and written at every control update (an attribute of an
+        # MjData costs a new array object each time).
+        self._qpos, self._qvel, self._xmat = d.qpos, d.qvel, d.xmat
+        self._act, self._ctrl = d.act, d.ctrl
+        self._gainprm, self._biasprm = m.actuator_gainprm, m.actuator_biasprm
+        self._elliptic = int(m.opt.cone) != int(mujoco.mjtCone.mjCONE_PYRAMIDAL)
+        self._toe_contacts = np.empty(16, dtype=np.int64)
+        self._bias0 = np.empty(NUM_MOTORS)
         if self._robot_pose is not None:
             self._index_robot()
         self._platform_joints = [m.joint(f"platform_{i}_slide").id
@@ -283,6 +377,7 @@ class MuJoCoWorld:
         self._joint_qvel = np.array([m.jnt_dofadr[m.joint(p + n).id] for n in names.JOINT_NAMES])
         self._motors = np.array([m.actuator(p + n.replace("_joint", "_motor")).id
                                  for n in names.JOINT_NAMES])
+        self._motor_act = self._act_index(self._motors)
         self._toe_geoms = np.array([m.geom(p + n).id for n in names.TOE_GEOM_NAMES])
         self._shank_geoms = np.array([m.geom(p + n).id for n in names.SHANK_GEOM_NAMES])
         robot_bodies = [b for b in range(m.nbody) if m.body_rootid[b] == self._chassis]
@@ -346,40 +441,38 @@ class MuJoCoWorld:
     # ---------------------------------------------------------------- state
     def read_base(self, position_world, quaternion_xyzw, velocity_world,
                   angular_velocity_world) -> None:
-        d = self.data
-        a = self._free_qpos
-        position_world[:] = d.qpos[a:a + 3]
-        w, x, y, z = d.qpos[a + 3:a + 7]
-        norm = math.sqrt(w * w + x * x + y * y + z * z)
-        quaternion_xyzw[:] = (x / norm, y / norm, z / norm, w / norm)
+        _read_base(self._qpos, self._qvel, self._free_qpos, self._free_qvel, position_world,
+                   quaternion_xyzw, velocity_world)
         v = self._free_qvel
-        velocity_world[:] = d.qvel[v:v + 3]
-        # The free joint's angular velocity is in the body frame.
-        angular_velocity_world[:] = d.xmat[self._chassis].reshape(3, 3) @ d.qvel[v + 3:v + 6]
+        # The free joint's angular velocity is in the body frame. (numpy's product: its BLAS
+        # rounding is the reference.)
+        angular_velocity_world[:] = (self._xmat[self._chassis].reshape(3, 3)
+                                     @ self._qvel[v + 3:v + 6])
 
     def read_joints(self, angles: np.ndarray, velocities: np.ndarray) -> None:
-        d = self.data
-        angles[:] = d.qpos[self._joint_qpos]
-        velocities[:] = d.qvel[self._joint_qvel]
+        _read_joints(self._qpos, self._qvel, self._joint_qpos, self._joint_qvel, angles,
+                     velocities)
 
     def read_contacts(self, foot_contacts: np.ndarray, foot_normal_forces_n: np.ndarray) -> bool:
         m, d = self.model, self.data
-        foot_contacts[:] = False
-        foot_normal_forces_n[:] = 0.0
         n = d.ncon
         if n == 0:
+            foot_contacts[:] = False
+            foot_normal_forces_n[:] = 0.0
             return False
-        geoms = d.contact.geom[:n]
-        roles = self._geom_role[geoms]
-        body_contact = bool((roles == -1).any())
-        legs = roles.max(axis=1)  # a toe's leg (>= 0) wins over the world's -3
-        force = np.zeros(6)
-        for i in np.flatnonzero(legs >= 0):
-            leg = int(legs[i])
-            foot_contacts[leg] = True
-            mujoco.mj_contactForce(m, d, int(i), force)
-            foot_normal_forces_n[leg] += force[0]
-        return body_contact
+        contacts = d.contact
+        if len(self._toe_contacts) < n:
+            self._toe_contacts = np.empty(2 * n, dtype=np.int64)
+        body_contact, toes = _read_contacts(
+            contacts.geom, contacts.efc_address, d.efc_force, self._geom_role, self._elliptic,
+            foot_contacts, foot_normal_forces_n, self._toe_contacts)
+        if not self._elliptic:  # the pyramid's edge forces decoded by MuJoCo
+            force = np.zeros(6)
+            for i in self._toe_contacts[:toes].tolist():
+                mujoco.mj_contactForce(m, d, i, force)
+                leg = int(self._geom_role[contacts.geom[i]].max())
+                foot_normal_forces_n[leg] += force[0]
+        return bool(body_contact)
 
     def applied_torques(self, out: np.ndarray) -> None:
         out[:] = self.data.actuator_force[self._motors]  # gear 1: force is the joint torque
@@ -389,6 +482,22 @@ class MuJoCoWorld:
 
     # ------------------------------------------------------------ stepping
     def set_motor_command(self, command: MotorCommand) -> bool:
+        arrays = (command.q_des, command.qd_des, command.kp, command.kd, command.tau_ff)
+        if all(type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (NUM_MOTORS,)
+               for a in arrays):
+            written = _motor_command(*arrays, self._strength, self._gain_scale,
+                                     self._latency_s, self._motors, self._motor_act,
+                                     self._gainprm, self._biasprm, self._act, self._ctrl,
+                                     self._bias0)
+            if written >= 0:
+                if written:
+                    self._command = command
+                return bool(written)
+        return self._set_motor_command_numpy(command)
+
+    def _set_motor_command_numpy(self, command: MotorCommand) -> bool:
+        """`set_motor_command` for any array types and for entries large enough that only the
+        dot products tell whether their squares overflow."""
         g = self._gain_scale
         s = self._strength
         kp, kd = command.kp, command.kd
