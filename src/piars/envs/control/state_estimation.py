@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from piars.errors import ConfigError
@@ -54,40 +55,126 @@ def yaw_of(rot_world_from_base: np.ndarray) -> float:
     return math.atan2(rot_world_from_base[1, 0], rot_world_from_base[0, 0])
 
 
+@numba.njit(cache=True, nogil=True)
+def _filter_step(dt_s, accelerometer_base, rot, gyroscope_base, feet_base, feet_velocity_base,
+                 stance, accel_var_step, odometry_var, gravity_mps2, clip_mps, v, var, buffer,
+                 ring, total, raw_odometry_world, velocity_world, velocity_yaw) -> bool:
+    """`COMVelocityEstimator.update`'s arithmetic on its state: v (3,), var (1,) the scalar
+    covariance, buffer (n, 3) the moving average's ring, ring (2,) its count and next slot,
+    total (3,) its running sum. Writes velocity_world, velocity_yaw and, when the odometry
+    gives a finite measurement, raw_odometry_world (3,); returns whether it did."""
+    measured = False
+    rot_ok = True
+    for i in range(3):
+        for j in range(3):
+            rot_ok = rot_ok and math.isfinite(rot[i, j])
+    ax, ay, az = accelerometer_base[0], accelerometer_base[1], accelerometer_base[2]
+    if rot_ok and math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az):
+        v[0] += (rot[0, 0] * ax + rot[0, 1] * ay + rot[0, 2] * az) * dt_s
+        v[1] += (rot[1, 0] * ax + rot[1, 1] * ay + rot[1, 2] * az) * dt_s
+        v[2] += (rot[2, 0] * ax + rot[2, 1] * ay + rot[2, 2] * az - gravity_mps2) * dt_s
+        var[0] += accel_var_step
+
+    n_on = 0
+    for leg in range(4):
+        n_on += stance[leg]
+    if n_on and rot_ok:
+        rx = ry = rz = sx = sy = sz = 0.0
+        for leg in range(4):
+            if stance[leg]:
+                rx, ry, rz = rx + feet_base[leg, 0], ry + feet_base[leg, 1], rz + feet_base[leg, 2]
+                sx, sy, sz = (sx + feet_velocity_base[leg, 0], sy + feet_velocity_base[leg, 1],
+                              sz + feet_velocity_base[leg, 2])
+        # sum_i (v_i + omega x r_i) = sum_i v_i + omega x sum_i r_i.
+        wx, wy, wz = gyroscope_base[0], gyroscope_base[1], gyroscope_base[2]
+        sx += wy * rz - wz * ry
+        sy += wz * rx - wx * rz
+        sz += wx * ry - wy * rx
+        k = -1.0 / n_on
+        zx = k * (rot[0, 0] * sx + rot[0, 1] * sy + rot[0, 2] * sz)
+        zy = k * (rot[1, 0] * sx + rot[1, 1] * sy + rot[1, 2] * sz)
+        zz = k * (rot[2, 0] * sx + rot[2, 1] * sy + rot[2, 2] * sz)
+        if math.isfinite(zx) and math.isfinite(zy) and math.isfinite(zz):
+            raw_odometry_world[0], raw_odometry_world[1], raw_odometry_world[2] = zx, zy, zz
+            measured = True
+            # Isotropic Q, R and initial covariance keep P = var * I exactly, so the
+            # 3x3 Kalman update reduces to a scalar gain.
+            meas_var = odometry_var / n_on
+            gain = var[0] / (var[0] + meas_var)
+            v[0] += gain * (zx - v[0])
+            v[1] += gain * (zy - v[1])
+            v[2] += gain * (zz - v[2])
+            var[0] *= 1.0 - gain
+
+    # Moving average through a ring buffer and a running sum.
+    size = buffer.shape[0]
+    count, slot = ring[0], ring[1]
+    if count == size:
+        for i in range(3):
+            total[i] -= buffer[slot, i]
+    else:
+        count += 1
+    for i in range(3):
+        buffer[slot, i] = v[i]
+        total[i] += v[i]
+    slot = (slot + 1) % size
+    if slot == 0:  # once per window, drop the running sum's round-off
+        for i in range(3):
+            acc = 0.0  # Python's sum: 0 + c0 + c1 + ...
+            for row in range(count):
+                acc += buffer[row, i]
+            total[i] = acc
+    ring[0], ring[1] = count, slot
+    for i in range(3):
+        mean = total[i] / count
+        low = -clip_mps if -clip_mps > mean else mean  # Python's min(max(mean, -clip), clip)
+        velocity_world[i] = clip_mps if clip_mps < low else low
+    vx, vy, vz = velocity_world[0], velocity_world[1], velocity_world[2]
+    if rot_ok:
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        c, s = math.cos(yaw), math.sin(yaw)
+    else:
+        c, s = 1.0, 0.0
+    velocity_yaw[0] = c * vx + s * vy
+    velocity_yaw[1] = -s * vx + c * vy
+    velocity_yaw[2] = vz
+    return measured
+
+
 class COMVelocityEstimator:
     """Kalman filter: IMU acceleration prediction, leg-odometry correction, moving average."""
 
     def __init__(self, params: EstimatorParams | None = None) -> None:
         self.params = params if params is not None else EstimatorParams()
-        self._v = [0.0, 0.0, 0.0]
-        self._var = 1.0
-        self._buffer: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)]
+        # Filter state in arrays, for the compiled step (`_filter_step`).
+        self._v = np.zeros(3)
+        self._var = np.zeros(1)
+        self._buffer = np.zeros((1, 3))
         self._buffer_dt_s = -1.0
-        self._count = 0
-        self._next = 0
-        self._sum = [0.0, 0.0, 0.0]
+        self._ring = np.zeros(2, dtype=np.int64)  # values in the buffer, next slot
+        self._sum = np.zeros(3)
         self.velocity_world = np.zeros(3)
         self.velocity_yaw = np.zeros(3)
         self.raw_odometry_world = np.zeros(3)  # last leg-odometry measurement (diagnostics)
         self.reset()
 
     def reset(self) -> None:
-        self._v = [0.0, 0.0, 0.0]
-        self._var = self.params.initial_std_mps**2
-        self._count = 0
-        self._next = 0
-        self._sum = [0.0, 0.0, 0.0]
+        self._v[:] = 0.0
+        self._var[0] = self.params.initial_std_mps**2
+        self._ring[:] = 0
+        self._sum[:] = 0.0
         self.velocity_world = np.zeros(3)
         self.velocity_yaw = np.zeros(3)
         self.raw_odometry_world = np.zeros(3)
 
     def _resize_buffer(self, dt_s: float) -> None:
         n = max(1, int(round(self.params.moving_average_window_s / dt_s)))
-        self._buffer = [(0.0, 0.0, 0.0)] * n
+        self._buffer = np.zeros((n, 3))
         self._buffer_dt_s = dt_s
-        self._count = 0
-        self._next = 0
-        self._sum = [0.0, 0.0, 0.0]
+        self._ring[:] = 0
+        self._sum[:] = 0.0
+        # The per-step prediction variance, (sigma_a dt)^2, as Python computes it.
+        self._accel_var_step = (self.params.accel_noise_mps2 * dt_s) ** 2
 
     def update(
         self,
@@ -105,77 +192,24 @@ class COMVelocityEstimator:
         if abs(dt_s - self._buffer_dt_s) > 1e-9 * max(dt_s, 1.0):
             self._resize_buffer(dt_s)
         p = self.params
-        # Plain floats throughout: on 3-vectors they are several times faster than numpy.
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
-            np.asarray(rot_world_from_base, dtype=np.float64).ravel().tolist()
-        )
-        rot_ok = all(map(math.isfinite, (r00, r01, r02, r10, r11, r12, r20, r21, r22)))
-        ax, ay, az = np.asarray(accelerometer_base, dtype=np.float64).tolist()
-        v = self._v
-        if rot_ok and all(map(math.isfinite, (ax, ay, az))):
-            v[0] += (r00 * ax + r01 * ay + r02 * az) * dt_s
-            v[1] += (r10 * ax + r11 * ay + r12 * az) * dt_s
-            v[2] += (r20 * ax + r21 * ay + r22 * az - p.gravity_mps2) * dt_s
-            self._var += (p.accel_noise_mps2 * dt_s) ** 2
-
-        on = np.asarray(stance, dtype=bool).reshape(NUM_LEGS).tolist()
-        n_on = sum(on)
-        if n_on and rot_ok:
-            feet = np.asarray(foot_positions_base, dtype=np.float64).tolist()
-            feet_vel = np.asarray(foot_velocities_base, dtype=np.float64).tolist()
-            rx = ry = rz = sx = sy = sz = 0.0
-            for leg in range(NUM_LEGS):
-                if on[leg]:
-                    fx, fy, fz = feet[leg]
-                    gx, gy, gz = feet_vel[leg]
-                    rx, ry, rz = rx + fx, ry + fy, rz + fz
-                    sx, sy, sz = sx + gx, sy + gy, sz + gz
-            # sum_i (v_i + omega x r_i) = sum_i v_i + omega x sum_i r_i.
-            wx, wy, wz = np.asarray(gyroscope_base, dtype=np.float64).tolist()
-            sx += wy * rz - wz * ry
-            sy += wz * rx - wx * rz
-            sz += wx * ry - wy * rx
-            k = -1.0 / n_on
-            zx = k * (r00 * sx + r01 * sy + r02 * sz)
-            zy = k * (r10 * sx + r11 * sy + r12 * sz)
-            zz = k * (r20 * sx + r21 * sy + r22 * sz)
-            if math.isfinite(zx) and math.isfinite(zy) and math.isfinite(zz):
-                self.raw_odometry_world = np.array([zx, zy, zz])
-                # Isotropic Q, R and initial covariance keep P = var * I exactly, so the
-                # 3x3 Kalman update reduces to a scalar gain.
-                meas_var = p.odometry_noise_mps**2 / n_on
-                gain = self._var / (self._var + meas_var)
-                v[0] += gain * (zx - v[0])
-                v[1] += gain * (zy - v[1])
-                v[2] += gain * (zz - v[2])
-                self._var *= 1.0 - gain
-
-        # Moving average through a ring buffer and a running sum.
-        buf = self._buffer
-        total = self._sum
-        if self._count == len(buf):
-            old = buf[self._next]
-            total[0] -= old[0]
-            total[1] -= old[1]
-            total[2] -= old[2]
-        else:
-            self._count += 1
-        buf[self._next] = (v[0], v[1], v[2])
-        total[0] += v[0]
-        total[1] += v[1]
-        total[2] += v[2]
-        self._next = (self._next + 1) % len(buf)
-        if self._next == 0:  # once per window, drop the running sum's round-off
-            total[:] = [sum(c) for c in zip(*buf[: self._count], strict=True)]
-        clip = p.velocity_clip_mps
-        vx, vy, vz = (min(max(c / self._count, -clip), clip) for c in total)
-        self.velocity_world = np.array([vx, vy, vz])
-        if rot_ok:
-            yaw = math.atan2(r10, r00)
-            c, s = math.cos(yaw), math.sin(yaw)
-        else:
-            c, s = 1.0, 0.0
-        self.velocity_yaw = np.array([c * vx + s * vy, -s * vx + c * vy, vz])
+        raw_odometry = np.empty(3)
+        velocity_world = np.empty(3)
+        velocity_yaw = np.empty(3)
+        f64 = np.float64
+        measured = _filter_step(
+            float(dt_s), np.asarray(accelerometer_base, dtype=f64).reshape(3),
+            np.asarray(rot_world_from_base, dtype=f64).reshape(3, 3),
+            np.asarray(gyroscope_base, dtype=f64).reshape(3),
+            np.asarray(foot_positions_base, dtype=f64).reshape(NUM_LEGS, 3),
+            np.asarray(foot_velocities_base, dtype=f64).reshape(NUM_LEGS, 3),
+            np.asarray(stance, dtype=bool).reshape(NUM_LEGS), self._accel_var_step,
+            p.odometry_noise_mps**2, float(p.gravity_mps2), float(p.velocity_clip_mps), self._v,
+            self._var, self._buffer, self._ring, self._sum, raw_odometry, velocity_world,
+            velocity_yaw)
+        if measured:
+            self.raw_odometry_world = raw_odometry
+        self.velocity_world = velocity_world
+        self.velocity_yaw = velocity_yaw
 
 
 def estimate_com_height(

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from piars.envs.physics.settings import PhysicsSettings
@@ -83,13 +84,24 @@ class SensorReadings:
     foot_contacts: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=bool))
 
 
-def rot_from_rpy(rpy: np.ndarray) -> np.ndarray:
-    return kinematics._rpy_matrix(rpy[0], rpy[1], rpy[2])
+@numba.njit(cache=True, nogil=True)
+def _rotation_from_rpy(roll: float, pitch: float, yaw: float, out: np.ndarray) -> None:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) into out (3, 3): `kinematics._rpy_matrix`, compiled."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    out[0, 0] = cy * cp
+    out[0, 1] = cy * sp * sr - sy * cr
+    out[0, 2] = cy * sp * cr + sy * sr
+    out[1, 0] = sy * cp
+    out[1, 1] = sy * sp * sr + cy * cr
+    out[1, 2] = sy * sp * cr - cy * sr
+    out[2, 0] = -sp
+    out[2, 1] = cp * sr
+    out[2, 2] = cp * cr
 
 
-def rpy_from_quaternion(quaternion_xyzw: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (R = Rz(yaw) Ry(pitch) Rx(roll), PyBullet's getEulerFromQuaternion)."""
-    x, y, z, w = (float(v) for v in quaternion_xyzw)
+@numba.njit(cache=True, nogil=True)
+def _rpy_xyzw(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
     sin_pitch = -2.0 * (x * z - w * y)
     if sin_pitch >= 1.0:
         pitch = math.pi / 2.0
@@ -99,7 +111,49 @@ def rpy_from_quaternion(quaternion_xyzw: np.ndarray) -> np.ndarray:
         pitch = math.asin(sin_pitch)
     roll = math.atan2(2.0 * (y * z + w * x), w * w - x * x - y * y + z * z)
     yaw = math.atan2(2.0 * (x * y + w * z), w * w + x * x - y * y - z * z)
-    return np.array([roll, pitch, yaw])
+    return roll, pitch, yaw
+
+
+def rot_from_rpy(rpy: np.ndarray) -> np.ndarray:
+    out = np.empty((3, 3))
+    _rotation_from_rpy(float(rpy[0]), float(rpy[1]), float(rpy[2]), out)
+    return out
+
+
+def rpy_from_quaternion(quaternion_xyzw: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw (R = Rz(yaw) Ry(pitch) Rx(roll), PyBullet's getEulerFromQuaternion)."""
+    x, y, z, w = (float(v) for v in quaternion_xyzw)
+    return np.array(_rpy_xyzw(x, y, z, w))
+
+
+@numba.njit(cache=True, nogil=True)
+def _sense(quaternion_xyzw, rot_world_from_base, angular_velocity_world, velocity_world,
+           previous_velocity_world, acceleration_world, gravity_mps2, elapsed_s, noise,
+           joint_angles, joint_velocities, foot_contacts, rpy_out, rot_out, gyro_out,
+           accelerometer_out, joint_angles_out, joint_velocities_out, foot_contacts_out) -> None:
+    """`Laikago.sense`'s arithmetic, given the scaled noise (33,) in the order rpy, gyro,
+    accelerometer, joint angles, joint velocities."""
+    for i in range(3):
+        acceleration_world[i] = (velocity_world[i] - previous_velocity_world[i]) / elapsed_s
+        previous_velocity_world[i] = velocity_world[i]
+    q = quaternion_xyzw
+    roll, pitch, yaw = _rpy_xyzw(q[0], q[1], q[2], q[3])
+    rpy_out[0] = roll + noise[0]
+    rpy_out[1] = pitch + noise[1]
+    rpy_out[2] = yaw + noise[2]
+    _rotation_from_rpy(rpy_out[0], rpy_out[1], rpy_out[2], rot_out)
+    rot = rot_world_from_base
+    w = angular_velocity_world
+    a0, a1 = acceleration_world[0], acceleration_world[1]
+    a2 = acceleration_world[2] + gravity_mps2  # specific force, world frame
+    for i in range(3):  # R^T w and R^T f, then the noise
+        gyro_out[i] = rot[0, i] * w[0] + rot[1, i] * w[1] + rot[2, i] * w[2] + noise[3 + i]
+        accelerometer_out[i] = rot[0, i] * a0 + rot[1, i] * a1 + rot[2, i] * a2 + noise[6 + i]
+    for i in range(joint_angles.shape[0]):
+        joint_angles_out[i] = joint_angles[i] + noise[9 + i]
+        joint_velocities_out[i] = joint_velocities[i] + noise[21 + i]
+    for leg in range(4):
+        foot_contacts_out[leg] = foot_contacts[leg]
 
 
 def rotation_from_quaternion(quaternion_xyzw: np.ndarray, out: np.ndarray | None = None
@@ -107,6 +161,12 @@ def rotation_from_quaternion(quaternion_xyzw: np.ndarray, out: np.ndarray | None
     """The 3x3 rotation world-from-body of a unit quaternion (x, y, z, w)."""
     x, y, z, w = (float(v) for v in quaternion_xyzw)
     out = np.empty((3, 3)) if out is None else out
+    _rotation_from_quaternion(x, y, z, w, out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _rotation_from_quaternion(x: float, y: float, z: float, w: float, out: np.ndarray) -> None:
     out[0, 0] = 1.0 - 2.0 * (y * y + z * z)
     out[0, 1] = 2.0 * (x * y - z * w)
     out[0, 2] = 2.0 * (x * z + y * w)
@@ -116,7 +176,30 @@ def rotation_from_quaternion(quaternion_xyzw: np.ndarray, out: np.ndarray | None
     out[2, 0] = 2.0 * (x * z - y * w)
     out[2, 1] = 2.0 * (y * z + x * w)
     out[2, 2] = 1.0 - 2.0 * (x * x + y * y)
-    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _state_is_finite(position, velocity, joint_angles, joint_velocities) -> bool:
+    """All finite, base speed components under 50 m/s, joint rates under 500 rad/s."""
+    for array in (position, velocity, joint_angles, joint_velocities):
+        for value in array:
+            if not math.isfinite(value):
+                return False
+    for value in velocity:
+        if not abs(value) < 50.0:
+            return False
+    for value in joint_velocities:
+        if not abs(value) < 500.0:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _knee_backwards(joint_angles, knee_straight_rad) -> bool:
+    for knee in range(2, joint_angles.shape[0], 3):
+        if joint_angles[knee] > knee_straight_rad:
+            return True
+    return False
 
 
 SETTLE_KP = 220.0
@@ -155,7 +238,6 @@ class Laikago:
         self.base_acceleration_world = np.zeros(3)
         self._noise_std: np.ndarray | None = None
         self._noise_source: SensorNoise | None = None
-        self._specific_force = np.zeros(3)
 
     # ---------------------------------------------------------------- loading
     def load(self, position_world: np.ndarray, yaw_rad: float) -> None:
@@ -205,7 +287,8 @@ class Laikago:
         world = self.world
         world.read_base(self.base_position_world, self.base_quaternion_xyzw,
                         self.base_velocity_world, self.base_angular_velocity_world)
-        rotation_from_quaternion(self.base_quaternion_xyzw, self.rot_world_from_base)
+        q = self.base_quaternion_xyzw
+        _rotation_from_quaternion(q[0], q[1], q[2], q[3], self.rot_world_from_base)
         world.read_joints(self.joint_angles, self.joint_velocities)
         self.body_contact = world.read_contacts(self.foot_contacts, self.foot_normal_forces_n)
 
@@ -220,16 +303,11 @@ class Laikago:
         self.base_acceleration_world[:] = 0.0
 
     def state_is_finite(self) -> bool:
-        return bool(np.isfinite(self.base_position_world).all()
-                    and np.isfinite(self.base_velocity_world).all()
-                    and np.isfinite(self.joint_angles).all()
-                    and np.isfinite(self.joint_velocities).all()
-                    and np.abs(self.base_velocity_world).max() < 50.0
-                    and np.abs(self.joint_velocities).max() < 500.0)
+        return bool(_state_is_finite(self.base_position_world, self.base_velocity_world,
+                                     self.joint_angles, self.joint_velocities))
 
     def invalid_joints(self) -> bool:
-        knees = self.joint_angles[2::3]
-        return bool(np.any(knees > KNEE_STRAIGHT_URDF_RAD))
+        return bool(_knee_backwards(self.joint_angles, KNEE_STRAIGHT_URDF_RAD))
 
     def rpy(self) -> np.ndarray:
         return rpy_from_quaternion(self.base_quaternion_xyzw)
@@ -241,9 +319,6 @@ class Laikago:
         The accelerometer reports the mean acceleration since the previous call, elapsed_s ago
         (a finite difference of the base velocity), as specific force in the base frame.
         """
-        self.base_acceleration_world[:] = (
-            self.base_velocity_world - self._previous_velocity_world) / elapsed_s
-        self._previous_velocity_world[:] = self.base_velocity_world
         n = self.sensor_noise
         if self._noise_std is None or self._noise_source is not n:
             self._noise_source = n
@@ -253,14 +328,11 @@ class Laikago:
                 np.full(NUM_MOTORS, n.joint_velocity_radps)))
         noise = rng.standard_normal(self._noise_std.shape[0])  # one draw per step: cheaper
         noise *= self._noise_std
-        rot = self.rot_world_from_base
-        out.rpy_rad[:] = self.rpy() + noise[0:3]
-        out.rot_world_from_base[:] = rot_from_rpy(out.rpy_rad)
-        out.gyro_base_radps[:] = rot.T @ self.base_angular_velocity_world + noise[3:6]
-        self._specific_force[:] = self.base_acceleration_world
-        self._specific_force[2] += self.physics.gravity_mps2
-        out.accelerometer_base_mps2[:] = rot.T @ self._specific_force + noise[6:9]
-        np.add(self.joint_angles, noise[9:21], out=out.joint_angles_rad)
-        np.add(self.joint_velocities, noise[21:33], out=out.joint_velocities_radps)
-        out.foot_contacts[:] = self.foot_contacts
+        _sense(self.base_quaternion_xyzw, self.rot_world_from_base,
+               self.base_angular_velocity_world, self.base_velocity_world,
+               self._previous_velocity_world, self.base_acceleration_world,
+               float(self.physics.gravity_mps2), float(elapsed_s), noise, self.joint_angles,
+               self.joint_velocities, self.foot_contacts, out.rpy_rad, out.rot_world_from_base,
+               out.gyro_base_radps, out.accelerometer_base_mps2, out.joint_angles_rad,
+               out.joint_velocities_radps, out.foot_contacts)
         return out
