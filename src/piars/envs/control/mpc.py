@@ -243,6 +243,48 @@ def _condensed_qp(roll, pitch, feet, w0, v0, com_height_m, desired, gravity, mg,
     return px, qvec
 
 
+@numba.njit(cache=True, nogil=True)
+def _warm_start(prev_z, prev_y, prev_on, steps_idx, legs_idx, cold_z, z_ws, y_ws) -> None:
+    """The previous solution's forces (m*g units) and duals of this pattern's (step, leg)
+    variables into z_ws (3 per force) and y_ws (ROWS_PER_FORCE per force); a leg-step that was
+    not in stance last time starts from the even split `cold_z`."""
+    rows = prev_y.shape[2]
+    for a in range(steps_idx.shape[0]):
+        k, leg = steps_idx[a], legs_idx[a]
+        for i in range(3):
+            z_ws[3 * a + i] = prev_z[k, leg, i] if prev_on[k, leg] else cold_z[a, i]
+        for r in range(rows):
+            y_ws[rows * a + r] = prev_y[k, leg, r]
+
+
+@numba.njit(cache=True, nogil=True)
+def _keep_and_project(z, y, stance, steps_idx, legs_idx, fz_min, fz_max, friction_coeff, mg,
+                      prev_z, prev_y, prev_on, plan) -> None:
+    """Keep the solver's iterate (z, y) as the next warm start (zeros off the pattern) and
+    write the plan (h, 4, 3), N: the forces projected onto the fz bounds and the friction
+    pyramid, which removes the solver's small (< 1e-3 m*g) violations."""
+    rows = prev_y.shape[2]  # z (num_forces, 3), y (num_forces, rows)
+    prev_z[:] = 0.0
+    prev_y[:] = 0.0
+    prev_on[:] = stance
+    plan[:] = 0.0
+    for a in range(steps_idx.shape[0]):
+        k, leg = steps_idx[a], legs_idx[a]
+        for r in range(rows):
+            prev_y[k, leg, r] = y[a, r]
+        fx, fy, fz = z[a, 0], z[a, 1], z[a, 2]
+        prev_z[k, leg, 0], prev_z[k, leg, 1], prev_z[k, leg, 2] = fx, fy, fz
+        # np.minimum(np.maximum(.)) on finite values
+        fz = fz if fz > fz_min else fz_min
+        fz = fz if fz < fz_max else fz_max
+        limit = friction_coeff * fz
+        fx = fx if fx > -limit else -limit
+        fx = fx if fx < limit else limit
+        fy = fy if fy > -limit else -limit
+        fy = fy if fy < limit else limit
+        plan[k, leg, 0], plan[k, leg, 1], plan[k, leg, 2] = fx * mg, fy * mg, fz * mg
+
+
 class _Pattern:
     """Index maps for one contact schedule: which (step, leg) forces are variables, and where
     each entry of the upper triangle of their P comes from."""
@@ -468,13 +510,10 @@ class ConvexMPC:
 
         steps_idx, legs_idx = qp_pattern.steps_idx, qp_pattern.legs_idx
         if self._have_prev:
-            z_ws = self._prev_z[steps_idx, legs_idx]
-            # Leg-steps that were not in stance last time start from the even split.
-            new = ~self._prev_on[steps_idx, legs_idx]
-            if new.any():
-                z_ws[new] = qp_pattern.cold_z[new]
-            z_ws = z_ws.ravel()
-            y_ws = self._prev_y[steps_idx, legs_idx].ravel()
+            z_ws = np.empty(3 * qp_pattern.num_forces)
+            y_ws = np.empty(qp_pattern.num_forces * ROWS_PER_FORCE)
+            _warm_start(self._prev_z, self._prev_y, self._prev_on, steps_idx, legs_idx,
+                        qp_pattern.cold_z, z_ws, y_ws)
         else:
             z_ws = qp_pattern.cold_z.ravel()
             y_ws = np.zeros(qp_pattern.num_forces * ROWS_PER_FORCE)
@@ -503,23 +542,15 @@ class ConvexMPC:
                 iterations=result.iterations,
             )
 
+        plan = np.empty((h, NUM_LEGS, 3))
         num_forces = qp_pattern.num_forces
-        z3 = z.reshape(num_forces, 3)
-        self._prev_y[:] = 0.0
-        self._prev_y[steps_idx, legs_idx] = result.y.reshape(num_forces, ROWS_PER_FORCE)
-        self._prev_on[:] = pattern.stance
-        # The warm start keeps the solver's iterate; the output is projected onto the bounds and the
-        # friction pyramid, which removes the solver's small (< 1e-3 m*g) violations.
-        self._prev_z[:] = 0.0
-        self._prev_z[steps_idx, legs_idx] = z3
+        _keep_and_project(np.ascontiguousarray(z, dtype=np.float64).reshape(num_forces, 3),
+                          np.ascontiguousarray(result.y, dtype=np.float64).reshape(
+                              num_forces, ROWS_PER_FORCE), pattern.stance,
+                          steps_idx, legs_idx, float(p.fz_min_factor), float(p.fz_max_factor),
+                          float(p.friction_coeff), self._mg, self._prev_z, self._prev_y,
+                          self._prev_on, plan)
         self._have_prev = True
-        z3 = z3.copy()
-        fz = np.minimum(np.maximum(z3[:, 2], p.fz_min_factor), p.fz_max_factor)
-        z3[:, 2] = fz
-        limit = p.friction_coeff * fz[:, None]
-        z3[:, :2] = np.minimum(np.maximum(z3[:, :2], -limit), limit)
-        plan = np.zeros((h, NUM_LEGS, 3))
-        plan[steps_idx, legs_idx] = z3 * self._mg
         return MPCSolution(
             forces_yaw=plan[0].copy(),
             ok=True,
