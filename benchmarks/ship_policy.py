@@ -1,0 +1,96 @@
+"""Ship a campaign's best PI-ARS policy for a task inside the package (issue 18).
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/ship_policy.py --task UnevenSteppingStones \
+        --root runs/campaign --json docs/results/campaign.json --check-episodes 5
+
+1. The best run: among the task's PI-ARS runs in the `--json` file (written by
+   `benchmarks/campaign.py`), the one with the highest final success rate, then the longest
+   final distance, on the campaign's final courses.
+2. Its latest policy goes into `piars/pretrained/<name>` (`piars.experiment.pretrained`), with
+   its campaign figures in `policy.json`.
+3. The check: the shipped policy, loaded from the package as `piars eval --pretrained` loads
+   it, on the first `--check-episodes` of the final courses with this checkout's code. Its
+   figures go into `policy.json` and into the `--json` file's `shipped` entry for the task, so
+   `tests/test_shipped_policy.py` can repeat them. (They can differ from the run's own final
+   figures: fewer courses, and the checkout's code may have changed since the campaign ran.)
+
+Prints `SHIPPED name=<name> source_run=<run> check_distance_m=<x> check_success_rate=<x>`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from piars.runtime.threads import limit_threads
+
+limit_threads()
+
+from piars.errors import ConfigError  # noqa: E402
+from piars.experiment.evaluate import evaluate_run  # noqa: E402
+from piars.experiment.pretrained import (  # noqa: E402
+    package_policy,
+    pretrained_name,
+    pretrained_run_dir,
+)
+
+
+def best_run(data: dict, task: str, algo: str = "piars") -> dict:
+    """The run with the highest final success rate, then the longest final distance."""
+    runs = [r for r in data.get("runs", []) if r["task"] == task and r["algo"] == algo]
+    if not runs:
+        raise ConfigError(f"--task {task!r}: no {algo} run in the campaign file (tasks there: "
+                          f"{', '.join(sorted({r['task'] for r in data.get('runs', [])}))})")
+    return max(runs, key=lambda r: (r["final_success_rate"], r["final_distance_m"]))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--task", default="UnevenSteppingStones")
+    p.add_argument("--root", type=Path, default=Path("runs/campaign"),
+                   help="the campaign's run folders")
+    p.add_argument("--json", type=Path, default=Path("docs/results/campaign.json"))
+    p.add_argument("--check-episodes", type=int, default=5)
+    p.add_argument("--pretrained-root", type=Path, default=None,
+                   help="where to ship (default: the package's piars/pretrained)")
+    args = p.parse_args(argv)
+
+    data = json.loads(args.json.read_text())
+    best = best_run(data, args.task)
+    settings = data["settings"][args.task]
+    name = pretrained_name(f"piars/{args.task}-v0")
+    info = {"task": f"piars/{args.task}-v0", "seed": best["seed"],
+            "training_episodes": best["episodes"],
+            "final_courses": {"seed": settings["final_seed"],
+                              "episodes": settings["final_episodes"],
+                              "time_limit_s": settings["time_limit_s"]},
+            "final_distance_m": best["final_distance_m"],
+            "final_success_rate": best["final_success_rate"],
+            "results": str(args.json)}
+    dest = package_policy(args.root / best["run_dir"], name, root=args.pretrained_root, info=info)
+
+    summary = evaluate_run(pretrained_run_dir(name, args.pretrained_root),
+                           episodes=args.check_episodes, seed=settings["final_seed"],
+                           time_limit_s=settings["time_limit_s"], write=False)
+    check = {"episodes": args.check_episodes, "seed": settings["final_seed"],
+             "time_limit_s": settings["time_limit_s"],
+             "distance_mean_m": summary.distance_mean_m, "success_rate": summary.success_rate,
+             "distances_m": [r.distance_m for r in summary.results],
+             "termination_counts": summary.termination_counts}
+    record = json.loads((dest / "policy.json").read_text())
+    record["check"] = check
+    (dest / "policy.json").write_text(json.dumps(record, indent=1) + "\n")
+    data.setdefault("shipped", {})[args.task] = {"name": name, "source_run": best["run_dir"],
+                                                 "check": check}
+    args.json.write_text(json.dumps(data, indent=1) + "\n")
+    size_mb = sum(f.stat().st_size for f in dest.rglob("*") if f.is_file()) / 1e6
+    print(f"SHIPPED name={name} source_run={best['run_dir']} "
+          f"check_distance_m={summary.distance_mean_m:.3f} "
+          f"check_success_rate={summary.success_rate:.2f} size_mb={size_mb:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,64 @@
+description: 'PI-ARS on uneven stepping stones at one 2-core machine''s scale (8 directions,
+  800 episodes); overrides: seed=0 env.id=piars/UnevenSteppingStones-v0 ars.num_directions=16
+  ars.top_directions=8 eval.every=7 eval.episodes=10 eval.fixed_episodes=true eval.at_start=true
+  eval.seed=1000 eval.max_episode_steps=800 env.kwargs.engine=mujoco ars.step_size=0.02
+  ars.noise_std=0.02 train.max_episodes=5000 backend.name=serial train.progress=false'
+algo: piars
+seed: 0
+env:
+  id: piars/UnevenSteppingStones-v0
+  kwargs:
+    engine: mujoco
+  max_episode_steps: 200
+policy:
+  name: visual
+  kwargs: {}
+  searched: null
+ars:
+  variant: V2-t
+  num_directions: 16
+  top_directions: 8
+  step_size: 0.02
+  noise_std: 0.02
+  reward_shift: 0.0
+  optimizer: sgd
+  adam_beta1: 0.9
+  adam_beta2: 0.999
+  adam_eps: 1.0e-08
+  noise_table_size: 2000000
+  obs_clip: null
+  record_fraction: 1.0
+eval:
+  every: 7
+  episodes: 10
+  fixed_episodes: true
+  seed: 1000
+  max_episode_steps: 800
+  at_start: true
+backend:
+  name: serial
+  workers: null
+  ray_address: null
+train:
+  max_iterations: 1000
+  max_episodes: 5024
+  max_wall_s: null
+  target_eval_return: null
+  checkpoint_every: 5
+  keep_checkpoints: 3
+  progress: false
+pi:
+  k: 5
+  batch_size: 256
+  learning_rate: 0.0001
+  steps_per_iteration: 2
+  critic: dot
+  temperature: 1.0
+  reward_weight: 1.0
+  reduction: sum
+  max_grad_norm: null
+  reward_normalization: running
+replay:
+  capacity_steps: 20000
+  depth_format: uint16_mm
+  min_valid_starts: 1
