@@ -20,6 +20,8 @@ Steps, each resumable and each skipped when its output is already there:
 The script checks that no evaluation course is also a training course.
 
 A run folder holds what a run needs to be resumed or extended; `--episodes` can grow.
+Without running anything: `--status` (where each run stands), `--report` (the `--json` file as
+Markdown tables), `--curves` (what the training-time evaluation curves do: rise, slopes).
 """
 
 from __future__ import annotations
@@ -185,6 +187,66 @@ def print_status(args: argparse.Namespace) -> int:
     return 0
 
 
+def curve_summary(run_dir: Path) -> dict:
+    """What one run's training-time evaluation curve (mean distance on the fixed courses) does:
+    its start, the mean over the second half of the budget and over the last three
+    evaluations, and least-squares slopes (m per 1,000 training episodes) over the whole curve
+    and over its second half."""
+    rows = [r for r in read_metrics(run_dir / "metrics.csv")
+            if math.isfinite(r.get("eval_distance_mean_m", math.nan))]
+    episodes = np.array([r["episodes"] for r in rows], dtype=float)
+    distance = np.array([r["eval_distance_mean_m"] for r in rows], dtype=float)
+    late = episodes >= episodes[-1] / 2
+    return {"evaluations": len(rows), "start_m": float(distance[0]),
+            "second_half_mean_m": float(distance[late].mean()),
+            "last3_mean_m": float(distance[-3:].mean()),
+            "slope_m_per_1k": float(np.polyfit(episodes / 1000.0, distance, 1)[0]),
+            "second_half_slope_m_per_1k": float(
+                np.polyfit(episodes[late] / 1000.0, distance[late], 1)[0])}
+
+
+def curves_report(root: Path, task: str) -> str:
+    """Markdown: `curve_summary` of every run of `task` under `root`, and per algorithm the
+    mean +- standard error over seeds of the rise above the start and of the slopes."""
+    runs = sorted(d for d in root.glob(f"{task}-*-s*") if (d / "metrics.csv").is_file())
+    if not runs:
+        return f"no runs of {task} under {root}\n"
+    out = [f"**{task}**, training-time evaluations (mean distance, m, on the fixed courses)", "",
+           "| run | evaluations | start | second-half mean | last 3 | slope per 1k episodes "
+           "| second-half slope |", "|---|---|---|---|---|---|---|"]
+    by_algo: dict[str, list[dict]] = {}
+    by_run: dict[tuple[str, str], dict] = {}
+    for run in runs:
+        c = curve_summary(run)
+        algo, seed = run.name.split("-")[1].removesuffix("_quick"), run.name.rsplit("-s", 1)[1]
+        by_algo.setdefault(algo, []).append(c)
+        by_run[algo, seed] = c
+        out.append(f"| {run.name} | {c['evaluations']} | {c['start_m']:.3f} | "
+                   f"{c['second_half_mean_m']:.3f} | {c['last3_mean_m']:.3f} | "
+                   f"{c['slope_m_per_1k']:+.3f} | {c['second_half_slope_m_per_1k']:+.3f} |")
+    out.append("")
+    for algo, curves in by_algo.items():
+        parts = []
+        for label, values in (
+                ("second-half mean - start", [c["second_half_mean_m"] - c["start_m"]
+                                              for c in curves]),
+                ("last 3 - start", [c["last3_mean_m"] - c["start_m"] for c in curves]),
+                ("slope", [c["slope_m_per_1k"] for c in curves]),
+                ("second-half slope", [c["second_half_slope_m_per_1k"] for c in curves])):
+            mean, se = _mean_se(values)
+            parts.append(f"{label} {mean:+.3f} +- {se:.3f}")
+        out.append(f"- {algo} ({len(curves)} seeds): " + "; ".join(parts))
+    seeds = sorted(s for a, s in by_run if a == "piars" and ("ars_e2e", s) in by_run)
+    if len(seeds) >= 2:
+        key = "second_half_mean_m"
+        diffs = [by_run["piars", s][key] - by_run["ars_e2e", s][key] for s in seeds]
+        mean, se = _mean_se(diffs)
+        out.append(f"- PI-ARS minus ARS, second-half mean, seed by seed (seeds "
+                   f"{', '.join(seeds)}): " + ", ".join(f"{d:+.3f}" for d in diffs)
+                   + f"; {mean:+.3f} +- {se:.3f}")
+    return "\n".join(out) + "\n"
+
+
 def markdown_report(data: dict) -> str:
     """The campaign's results (the --json file) as Markdown, per task: every run's final policy
     on the final courses, the oracle's and action 0's figures there, and PI-ARS minus ARS seed
@@ -242,11 +304,17 @@ def main(argv: list[str] | None = None) -> int:
                    help="print where each run of --task stands (from its metrics.csv) and stop")
     p.add_argument("--report", action="store_true",
                    help="print the --json file's results as Markdown tables and stop")
+    p.add_argument("--curves", action="store_true",
+                   help="print what the evaluation curves of --task's runs under --root do "
+                        "(start, second-half mean, slopes) and stop")
     args = p.parse_args(argv)
     if args.status:
         return print_status(args)
     if args.report:
         print(markdown_report(json.loads(args.json.read_text())), end="")
+        return 0
+    if args.curves:
+        print(curves_report(args.root, args.task), end="")
         return 0
     args.root.mkdir(parents=True, exist_ok=True)
     check_disjoint(args, args.episodes)
