@@ -41,8 +41,11 @@ COURSES = {
 
 
 def run(make, policy, episodes: int, seed0: int, engine: str, verbose: bool = False,
-        friction_cone: str | None = None) -> dict:
-    config = replace(LocomotionEnvConfig(), physics=PhysicsSettings(friction_cone=friction_cone))
+        friction_cone: str | None = None, time_step_s: float | None = None) -> dict:
+    physics = PhysicsSettings(friction_cone=friction_cone)
+    if time_step_s is not None:
+        physics = replace(physics, time_step_s=time_step_s)
+    config = replace(LocomotionEnvConfig(), physics=physics)
     env = make(cameras=False, engine=engine, config=config)
     reasons: collections.Counter = collections.Counter()
     successes, distances, lengths = 0, [], []
@@ -82,6 +85,8 @@ def main() -> None:
     parser.add_argument("--verbose", action="store_true", help="a line per episode")
     parser.add_argument("--friction-cone", choices=["pyramid", "cone"], default=None,
                         help="default: the engine's (MuJoCo elliptic cone, Bullet pyramid)")
+    parser.add_argument("--time-step-s", type=float, default=None,
+                        help="physics time step (default: PhysicsSettings' for the engine)")
     args = parser.parse_args()
     oracle = SteppingStoneOracle()
     policies = {"oracle": oracle.act, "action0": lambda env: np.zeros(20)}
@@ -90,7 +95,7 @@ def main() -> None:
             for name in args.policies:
                 t0 = time.perf_counter()
                 result = run(COURSES[course], policies[name], args.episodes, args.seed, engine,
-                             args.verbose, args.friction_cone)
+                             args.verbose, args.friction_cone, args.time_step_s)
                 print(f"{course:30s} {engine:8s} {name:7s} episodes {args.episodes:3d}  success "
                       f"{result['success_rate']:.2f}  mean final x {result['mean_x_m']:.2f} m  "
                       f"mean length {result['mean_length_s']:.1f} s  reasons "

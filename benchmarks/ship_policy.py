@@ -32,6 +32,7 @@ from piars.errors import ConfigError  # noqa: E402
 from piars.experiment.evaluate import evaluate_run  # noqa: E402
 from piars.experiment.pretrained import (  # noqa: E402
     package_policy,
+    package_size_bytes,
     pretrained_name,
     pretrained_run_dir,
 )
@@ -69,7 +70,14 @@ def main(argv: list[str] | None = None) -> int:
             "final_distance_m": best["final_distance_m"],
             "final_success_rate": best["final_success_rate"],
             "results": str(args.json)}
-    dest = package_policy(args.root / best["run_dir"], name, root=args.pretrained_root, info=info)
+    description = (f"PI-ARS seed {best['seed']} of the campaign in {args.json}: "
+                   f"{best['episodes']} training episodes on piars/{args.task}-v0, "
+                   f"{best['directions']} directions, top {best['top']}, step size "
+                   f"{best['step_size']}, noise {best['noise_std']}; on the "
+                   f"{settings['final_episodes']} final courses {best['final_distance_m']:.2f} m, "
+                   f"success {best['final_success_rate']:.2f}")
+    dest = package_policy(args.root / best["run_dir"], name, root=args.pretrained_root,
+                          info=info, description=description)
 
     summary = evaluate_run(pretrained_run_dir(name, args.pretrained_root),
                            episodes=args.check_episodes, seed=settings["final_seed"],
@@ -85,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     data.setdefault("shipped", {})[args.task] = {"name": name, "source_run": best["run_dir"],
                                                  "check": check}
     args.json.write_text(json.dumps(data, indent=1) + "\n")
-    size_mb = sum(f.stat().st_size for f in dest.rglob("*") if f.is_file()) / 1e6
+    size_mb = package_size_bytes(dest) / 1e6
     print(f"SHIPPED name={name} source_run={best['run_dir']} "
           f"check_distance_m={summary.distance_mean_m:.3f} "
           f"check_success_rate={summary.success_rate:.2f} size_mb={size_mb:.2f}")

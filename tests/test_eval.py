@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 
 from piars.cli import main
 from piars.config import (
@@ -138,12 +139,17 @@ def test_a_packaged_policy_acts_and_evaluates_like_its_run(trained_run, tmp_path
                                                            capsys):
     run_dir, _ = trained_run
     root = tmp_path / "pretrained"
-    dest = package_policy(run_dir, "tiny_stones", root=root, info={"measured": "in a test"})
+    dest = package_policy(run_dir, "tiny_stones", root=root, info={"measured": "in a test"},
+                          description="seed 0 of a test run")
     (slim,) = (dest / "checkpoints").glob("*.pt")
     full = sorted((run_dir / "checkpoints").glob("*.pt"))[-1]
     assert slim.stat().st_size < full.stat().st_size / 2  # no replay, optimiser or PI nets
     assert available(root) == ["tiny_stones"]
     assert metadata("tiny_stones", root)["measured"] == "in a test"
+    shipped_config = yaml.safe_load((dest / "config.yaml").read_text())
+    run_config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert shipped_config["description"] == "seed 0 of a test run"
+    assert {**shipped_config, "description": None} == {**run_config, "description": None}
     original = evaluate_run(run_dir, episodes=2, seed=5, write=False)
     shipped = evaluate_run(dest, episodes=2, seed=5, write=False)
     assert [r.episode_return for r in shipped.results] == [r.episode_return

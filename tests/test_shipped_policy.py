@@ -11,7 +11,12 @@ from pathlib import Path
 import pytest
 
 from piars.experiment.evaluate import evaluate_run
-from piars.experiment.pretrained import available, metadata, pretrained_run_dir
+from piars.experiment.pretrained import (
+    available,
+    metadata,
+    package_size_bytes,
+    pretrained_run_dir,
+)
 
 ROOT = Path(__file__).parents[1]
 CAMPAIGN = json.loads((ROOT / "docs" / "results" / "campaign.json").read_text())
@@ -34,8 +39,7 @@ def test_the_shipped_policy_is_the_campaigns_best_stones_run():
     assert info["source_run"] == best["run_dir"] == CAMPAIGN["shipped"][TASK]["source_run"]
     assert info["final_distance_m"] == pytest.approx(best["final_distance_m"])
     assert info["final_success_rate"] == pytest.approx(best["final_success_rate"])
-    size = sum(f.stat().st_size for f in pretrained_run_dir(NAME).rglob("*") if f.is_file())
-    assert size < 5e6
+    assert package_size_bytes(pretrained_run_dir(NAME)) < 5e6
 
 
 def test_the_shipped_policy_repeats_its_check_courses():

@@ -19,6 +19,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from piars.errors import CheckpointError, ConfigError
 from piars.experiment.checkpoint import list_checkpoints, load_checkpoint, save_checkpoint
 
@@ -68,10 +70,16 @@ def metadata(name: str, root: Path | None = None) -> dict[str, Any]:
     return json.loads((pretrained_run_dir(name, root) / "policy.json").read_text())
 
 
+def package_size_bytes(package_dir: Path) -> int:
+    """The bytes a shipped policy adds to the package (all its files)."""
+    return sum(f.stat().st_size for f in Path(package_dir).rglob("*") if f.is_file())
+
+
 def package_policy(run_dir: Path | str, name: str, root: Path | None = None,
-                   info: dict[str, Any] | None = None) -> Path:
+                   info: dict[str, Any] | None = None, description: str | None = None) -> Path:
     """Copy RUN_DIR's latest policy into ``root/name`` (default root: the package's),
-    replacing what was there."""
+    replacing what was there. `description`, if given, replaces the config's (a run's
+    description is its preset's, which says nothing of the run's own budget)."""
     root = PRETRAINED_DIR if root is None else root
     run_dir = Path(run_dir)
     if not name.replace("_", "").isalnum():
@@ -89,7 +97,12 @@ def package_policy(run_dir: Path | str, name: str, root: Path | None = None,
     if dest.exists():
         shutil.rmtree(dest)
     dest.mkdir(parents=True)
-    shutil.copyfile(run_dir / "config.yaml", dest / "config.yaml")
+    if description is None:
+        shutil.copyfile(run_dir / "config.yaml", dest / "config.yaml")
+    else:
+        config = yaml.safe_load((run_dir / "config.yaml").read_text())
+        config["description"] = description
+        (dest / "config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
     slim = {"algorithm": {key: state[key] for key in KEPT_STATE if key in state}}
     save_checkpoint(dest / "checkpoints", iteration, slim, payload["algo"], keep=1)
     record = {"name": name, "source_run": run_dir.name, "iteration": iteration,
@@ -105,8 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--info", default="{}", help="JSON object added to policy.json")
     args = p.parse_args(argv)
     dest = package_policy(args.run_dir, args.name, info=json.loads(args.info))
-    size = sum(f.stat().st_size for f in dest.rglob("*") if f.is_file())
-    print(f"{dest}: {size / 1e6:.2f} MB")
+    print(f"{dest}: {package_size_bytes(dest) / 1e6:.2f} MB")
     return 0
 
 
