@@ -78,8 +78,11 @@ def run(config: LocomotionEnvConfig, action, seconds, push=None, seed=0,
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--control-period", type=int, default=ControllerConfig.control_period_steps)
-    parser.add_argument("--mpc-period", type=int, default=ControllerConfig.mpc_period_steps)
+    parser.add_argument("--control-period-ms", type=float,
+                        default=1e3 * ControllerConfig.control_period_s)
+    parser.add_argument("--mpc-period-ms", type=float, default=1e3 * ControllerConfig.mpc_period_s)
+    parser.add_argument("--time-step-ms", type=float, default=None,
+                        help="physics time step (default: the engine's)")
     parser.add_argument("--solver-iterations", type=int,
                         default=PhysicsSettings.solver_iterations)
     parser.add_argument("--friction-cone", choices=["pyramid", "cone"], default=None,
@@ -89,9 +92,11 @@ def main() -> None:
     args = parser.parse_args()
     config = LocomotionEnvConfig(
         physics=PhysicsSettings(solver_iterations=args.solver_iterations,
-                                friction_cone=args.friction_cone),
-        controller=ControllerConfig(control_period_steps=args.control_period,
-                                    mpc_period_steps=args.mpc_period),
+                                friction_cone=args.friction_cone,
+                                time_step_s=None if args.time_step_ms is None
+                                else args.time_step_ms / 1e3),
+        controller=ControllerConfig(control_period_s=args.control_period_ms / 1e3,
+                                    mpc_period_s=args.mpc_period_ms / 1e3),
         randomization=DynamicsRandomization.off())
     zero = np.zeros(20)
     if args.seeds:
@@ -116,8 +121,9 @@ def main() -> None:
     fast = zero.copy()
     fast[[0, 3, 6, 9]] = 1.0
     cases.append(("footholds x +0.1", fast, 5.0, None))
-    print(f"engine {args.engine}, control period {args.control_period} ms, "
-          f"MPC period {args.mpc_period} ms, "
+    print(f"engine {args.engine}, physics step "
+          f"{1e3 * config.physics.for_engine(args.engine).time_step_s:g} ms, control period "
+          f"{args.control_period_ms:g} ms, MPC period {args.mpc_period_ms:g} ms, "
           f"solver iterations {args.solver_iterations}, "
           f"friction cone {args.friction_cone or 'default'}")
     for name, action, seconds, push in cases:

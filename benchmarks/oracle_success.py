@@ -86,7 +86,7 @@ def main() -> None:
     parser.add_argument("--friction-cone", choices=["pyramid", "cone"], default=None,
                         help="default: the engine's (MuJoCo elliptic cone, Bullet pyramid)")
     parser.add_argument("--time-step-s", type=float, default=None,
-                        help="physics time step (default: PhysicsSettings' for the engine)")
+                        help="physics time step (default: the engine's, ENGINE_TIME_STEP_S)")
     args = parser.parse_args()
     oracle = SteppingStoneOracle()
     policies = {"oracle": oracle.act, "action0": lambda env: np.zeros(20)}

@@ -16,10 +16,12 @@ from piars.envs.control.controller import (
     ACTION_LOW,
     ACTION_NAMES,
     NOMINAL_FOOTHOLDS_XY,
+    ControllerConfig,
     decode_action,
 )
 from piars.envs.locomotion_env import LocomotionEnv, LocomotionEnvConfig
 from piars.envs.physics import ENGINES
+from piars.envs.physics.settings import ENGINE_TIME_STEP_S, PhysicsSettings
 from piars.envs.randomization import DynamicsRandomization
 from piars.envs.robot import kinematics
 from piars.envs.robot.laikago import rpy_from_quaternion
@@ -97,6 +99,51 @@ def test_action_decoding_ranges_and_errors():
         decode_action(bad)
     with pytest.raises(ConfigError, match="shape"):
         decode_action(np.zeros(19))
+
+
+@pytest.mark.parametrize("time_step_s, control_steps, mpc_steps", [(0.001, 10, 20),
+                                                                   (0.002, 5, 10)])
+def test_controller_periods_are_in_seconds_at_any_physics_step(time_step_s, control_steps,
+                                                                mpc_steps):
+    config = LocomotionEnvConfig(physics=PhysicsSettings(time_step_s=time_step_s),
+                                 randomization=DynamicsRandomization.off())
+    env = LocomotionEnv(FlatScene(), ForwardTask(), config=config, engine="mujoco")
+    try:
+        env.reset(seed=0)
+        controller = env.controller
+        assert (controller.control_period_steps, controller.mpc_period_steps) == (control_steps,
+                                                                                   mpc_steps)
+        assert controller.control_dt_s == pytest.approx(0.01)
+        assert env.config.physics_steps_per_policy_step == round(0.05 / time_step_s)
+        env.step(np.zeros(20))
+        assert controller.time_s == pytest.approx(0.05)
+    finally:
+        env.close()
+
+
+def test_controller_periods_must_fit_the_physics_step():
+    with pytest.raises(ConfigError, match="mpc_period_s must be a positive multiple of "
+                                          "control_period_s"):
+        ControllerConfig(control_period_s=0.01, mpc_period_s=0.015)
+    with pytest.raises(ConfigError, match="control_period_s must be in"):
+        ControllerConfig(control_period_s=0.0)
+    config = LocomotionEnvConfig(physics=PhysicsSettings(time_step_s=0.002),
+                                 controller=ControllerConfig(control_period_s=0.005,
+                                                             mpc_period_s=0.01),
+                                 policy_dt_s=0.05)
+    env = LocomotionEnv(FlatScene(), ForwardTask(), config=config, engine="mujoco")
+    try:
+        with pytest.raises(ConfigError, match=r"controller.control_period_s must be a positive "
+                                              r"multiple of the physics time step 0.002"):
+            env.reset(seed=0)
+    finally:
+        env.close()
+    with pytest.raises(ConfigError, match="policy_dt_s must be a positive multiple of the "
+                                          "physics time step 0.002"):
+        LocomotionEnvConfig(physics=PhysicsSettings(time_step_s=0.002), policy_dt_s=0.051)
+    assert PhysicsSettings().for_engine("pybullet").time_step_s == ENGINE_TIME_STEP_S["pybullet"]
+    with pytest.raises(ConfigError, match="engine must be one of"):
+        PhysicsSettings().for_engine("bullet")
 
 
 def test_com_height_command(engine):

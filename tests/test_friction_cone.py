@@ -27,12 +27,12 @@ def _diagonal_slide_m(friction_cone: str | None, force_over_weight: float) -> fl
         spawn_yaw_rad=0.0, moving=(), floor_half_extents_xy_m=(5.0, 5.0)))
     index = world.add_free_box(Box((0.0, 0.0, 0.05), (0.1, 0.1, 0.05)), MASS_KG)
     world.finalize()
-    world.advance(200)  # settle on the floor
+    world.advance(round(0.2 / world.time_step_s))  # settle on the floor
     start = world.free_box_position(index)
     body = world.model.body(f"free_box_{index}").id
     force_n = force_over_weight * MASS_KG * physics.gravity_mps2
     world.data.xfrc_applied[body, :2] = force_n / math.sqrt(2.0)
-    world.advance(1000)
+    world.advance(round(1.0 / world.time_step_s))
     slide = float(np.linalg.norm(world.free_box_position(index)[:2] - start[:2]))
     world.close()
     return slide

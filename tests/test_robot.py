@@ -91,7 +91,7 @@ def test_zero_torque_collapses_so_default_motors_are_off(world):
     robot.settle(0.2)
     zeros = np.zeros(12)
     assert world.set_motor_command(MotorCommand(zeros, zeros, zeros, zeros, zeros))
-    world.advance(800)
+    world.advance(round(0.8 / world.time_step_s))
     robot.read_state()
     assert robot.base_position_world[2] < 0.3  # nothing holds it up
     assert robot.body_contact  # the chassis or thighs touch the ground

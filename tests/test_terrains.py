@@ -189,8 +189,9 @@ def test_moving_platform_carries_a_box_resting_on_it(world):
         probes.append(world.add_free_box(Box(tuple(start[-1]), (0.1, 0.1, 0.1)), mass_kg=25.0))
     world.finalize()
     start = [world.free_box_position(p) for p in probes]  # as built (before any step)
-    for i in range(150):  # 1.5 s in control-sized stretches of 10 steps
-        world.advance(10)
+    control_steps = round(0.01 / world.time_step_s)
+    for i in range(150):  # 1.5 s in control-sized stretches of 10 ms
+        world.advance(control_steps)
         scene.update(world, (i + 1) * 0.01)
     platforms = world.platform_positions()
     for k, (m, probe, p0) in enumerate(zip(layout.moving[:4], probes, start, strict=True)):

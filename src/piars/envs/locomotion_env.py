@@ -34,7 +34,7 @@ task reason; they are truncated at `time_limit_s` with reason "time_limit".
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import gymnasium
 import numpy as np
@@ -94,10 +94,13 @@ class LocomotionEnvConfig:
     render_height_px: int = 360
 
     def __post_init__(self) -> None:
-        steps = self.policy_dt_s / self.physics.time_step_s
-        if not (self.policy_dt_s > 0 and abs(steps - round(steps)) < 1e-6 and round(steps) >= 1):
-            raise ConfigError(f"policy_dt_s must be a positive multiple of the physics time step "
-                              f"{self.physics.time_step_s}, got {self.policy_dt_s}")
+        if not self.policy_dt_s > 0:
+            raise ConfigError(f"policy_dt_s must be > 0, got {self.policy_dt_s}")
+        if self.physics.time_step_s is not None:  # else checked once the engine fills it in
+            steps = self.policy_dt_s / self.physics.time_step_s
+            if not (abs(steps - round(steps)) < 1e-6 and round(steps) >= 1):
+                raise ConfigError(f"policy_dt_s must be a positive multiple of the physics time "
+                                  f"step {self.physics.time_step_s}, got {self.policy_dt_s}")
         if not self.time_limit_s > 0:
             raise ConfigError(f"time_limit_s must be > 0, got {self.time_limit_s}")
         if self.full_reset_every < 1:
@@ -105,8 +108,15 @@ class LocomotionEnvConfig:
         if not 0 <= self.settle_s <= 5:
             raise ConfigError(f"settle_s must be in [0, 5], got {self.settle_s}")
 
+    def for_engine(self, engine: str) -> LocomotionEnvConfig:
+        """This config with the engine's physics time step filled in (and checked)."""
+        physics = self.physics.for_engine(engine)
+        return self if physics is self.physics else replace(self, physics=physics)
+
     @property
     def physics_steps_per_policy_step(self) -> int:
+        if self.physics.time_step_s is None:
+            raise ConfigError("physics.time_step_s is the engine's: call for_engine(engine) first")
         return int(round(self.policy_dt_s / self.physics.time_step_s))
 
 
@@ -121,7 +131,8 @@ class LocomotionEnv(gymnasium.Env):
         self.task = task
         self.cameras = tuple(cameras)
         self._last_depth: dict[str, np.ndarray] = {}
-        self.config = config if config is not None else LocomotionEnvConfig()
+        self.config = (config if config is not None else LocomotionEnvConfig()).for_engine(
+            self.engine)
         if render_mode == "human":
             raise ConfigError("render_mode='human' is not available: piars simulates headless "
                               "(PyBullet DIRECT, no window); use render_mode='rgb_array' and show "

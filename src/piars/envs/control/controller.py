@@ -1,13 +1,13 @@
 """The hierarchical locomotion controller: 20-d high-level command in, hybrid motor command out.
 
-Structure (rates with the default ControllerConfig and 1 ms physics):
+Structure (rates with the default ControllerConfig, on either engine's physics step):
 - every physics step the motor model runs the PD + feed-forward law of `motor_command` on fresh
   joint readings, with the swing legs' position targets advanced along their target velocity
   (the physics world does this: `piars.envs.physics`);
-- every `control_period_steps` (10 ms) the environment calls `update`: it reads the sensors,
+- every `control_period_s` (10 ms) the environment calls `update`: it reads the sensors,
   updates the state estimator and the gait scheduler, plans the swing feet (trajectory -> leg
   IK -> PD targets) and maps the MPC forces of the stance legs to torques, tau = -J_yaw^T f_yaw;
-- every `mpc_period_steps` (20 ms) the convex MPC is solved over its 10 x 25 ms horizon with
+- every `mpc_period_s` (20 ms) the convex MPC is solved over its 10 x 25 ms horizon with
   the contact schedule that the gait scheduler plans for that horizon.
 
 The command (the policy's action, normalised to [-1, 1]; `ACTION_LOW` / `ACTION_HIGH` give the
@@ -141,16 +141,24 @@ def decode_action(action: np.ndarray) -> np.ndarray:
     return _ACTION_MID + _ACTION_HALF * np.clip(a, -1.0, 1.0)
 
 
+def _whole_multiple(period_s: float, step_s: float) -> int | None:
+    """period_s / step_s when it is a whole number >= 1 (to 1e-6), else None."""
+    ratio = period_s / step_s
+    steps = round(ratio)
+    return steps if steps >= 1 and abs(ratio - steps) < 1e-6 else None
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     gait: GaitParams = gait_module.TROT
     mpc: MPCParams = field(default_factory=MPCParams)
     estimator: state_estimation.EstimatorParams = field(
         default_factory=state_estimation.EstimatorParams)
-    # Physics steps between controller updates (10 ms) and between MPC solves (20 ms): measured
-    # to walk, turn and recover as well as 5 / 10 ms at 25 % less wall time.
-    control_period_steps: int = 10
-    mpc_period_steps: int = 20  # a multiple of control_period_steps
+    # Time between controller updates and between MPC solves: measured to walk, turn and
+    # recover as well as 5 / 10 ms at 25 % less wall time. Each must be a whole number of
+    # physics steps (the controller checks it against the engine's step).
+    control_period_s: float = 0.01
+    mpc_period_s: float = 0.02  # a multiple of control_period_s
     # Inverse-Raibert gains (reference: -0.25, -0.1 with its sign convention).
     raibert_gain_xy: tuple[float, float] = (0.25, 0.1)
     max_desired_speed_mps: float = 1.0
@@ -173,16 +181,16 @@ class ControllerConfig:
     max_height_correction_m: float = 0.03
 
     def __post_init__(self) -> None:
-        if self.control_period_steps < 1:
+        if not 0 < self.control_period_s <= 0.1:
             raise ConfigError(
-                f"control_period_steps must be >= 1, got {self.control_period_steps}")
+                f"control_period_s must be in (0, 0.1], got {self.control_period_s}")
         if not 0.5 <= self.swing_trajectory_fraction <= 1.0:
             raise ConfigError("swing_trajectory_fraction must be in [0.5, 1], got "
                               f"{self.swing_trajectory_fraction}")
-        if self.mpc_period_steps < 1 or self.mpc_period_steps % self.control_period_steps:
+        if _whole_multiple(self.mpc_period_s, self.control_period_s) is None:
             raise ConfigError(
-                "mpc_period_steps must be a positive multiple of control_period_steps, "
-                f"got {self.mpc_period_steps}")
+                "mpc_period_s must be a positive multiple of control_period_s "
+                f"({self.control_period_s}), got {self.mpc_period_s}")
 
 
 class LocomotionController:
@@ -192,7 +200,13 @@ class LocomotionController:
         self.robot = robot
         self.config = config
         self.time_step_s = time_step_s
-        self.control_dt_s = config.control_period_steps * time_step_s
+        self.control_period_steps = _whole_multiple(config.control_period_s, time_step_s)
+        if self.control_period_steps is None:
+            raise ConfigError(f"controller.control_period_s must be a positive multiple of the "
+                              f"physics time step {time_step_s} s, got {config.control_period_s}")
+        self.mpc_period_steps = self.control_period_steps * _whole_multiple(
+            config.mpc_period_s, config.control_period_s)
+        self.control_dt_s = self.control_period_steps * time_step_s
         self.gait = GaitScheduler(config.gait)
         self.mpc = ConvexMPC(config.mpc)
         self.estimator = state_estimation.COMVelocityEstimator(config.estimator)
@@ -252,12 +266,12 @@ class LocomotionController:
     @property
     def update_due(self) -> bool:
         """Whether the next physics step starts with a controller update."""
-        return self.physics_steps % self.config.control_period_steps == 0
+        return self.physics_steps % self.control_period_steps == 0
 
     @property
     def steps_to_next_update(self) -> int:
         """Physics steps the current motor command still covers."""
-        period = self.config.control_period_steps
+        period = self.control_period_steps
         return period - self.physics_steps % period
 
     def advance_clock(self, physics_steps: int) -> None:
@@ -267,7 +281,7 @@ class LocomotionController:
 
     def update(self, rng: np.random.Generator) -> str | None:
         """One controller update from the robot's latest state (`Laikago.read_state`): sensors,
-        estimation, gait, MPC (every `mpc_period_steps`), swing legs and stance torques, leaving
+        estimation, gait, MPC (every `mpc_period_s`), swing legs and stance torques, leaving
         the new `motor_command`. Returns None, or "qp_failure" (then the command is unchanged
         and must not be sent)."""
         s = self._estimate(rng)
@@ -290,7 +304,7 @@ class LocomotionController:
 
         self._update_desired_velocity()
         self._update_corrections(s)
-        if self.physics_steps % self.config.mpc_period_steps == 0:
+        if self.physics_steps % self.mpc_period_steps == 0:
             failure = self._solve_mpc(roll, pitch, rot_rp, feet, s)
             if failure is not None:
                 return failure

@@ -29,6 +29,7 @@ def check_engine(engine: object) -> str:
 def make_world(engine: str, physics: PhysicsSettings, lores_visuals: bool = True
                ) -> PhysicsWorld:
     check_engine(engine)
+    physics = physics.for_engine(engine)
     if engine == "mujoco":
         # Local imports: each engine loads only when it is used.
         from piars.envs.physics.mujoco_world import MuJoCoWorld

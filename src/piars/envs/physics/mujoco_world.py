@@ -17,8 +17,9 @@ the effect of a 0-3 ms latency on a PD loop (less damping); what it leaves out i
 the damping term itself (kd L qdd, under 2 % of the damping torque at the randomised latencies).
 
 Contact settings and why:
-- time step: the shared `PhysicsSettings.time_step_s` (1 ms), so that the controller's periods
-  (10 ms updates, 20 ms MPC) mean the same on both engines;
+- time step 1 ms (`ENGINE_TIME_STEP_S`), as PyBullet's; the controller's periods are in
+  seconds (10 ms updates, 20 ms MPC), so they mean the same at any step. At 2 ms the oracle
+  crossed 47 of 50 stone courses instead of 50 (docs/TASKS.md);
 - integrator `implicitfast`: the actuators' damping (bias2) and the platform servos are
   integrated implicitly, stable at any gain the controller sends;
 - the elliptic friction cone (`PhysicsSettings.friction_cone` None or "cone"; "pyramid" for

@@ -2,18 +2,25 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from piars.errors import ConfigError
 
 FRICTION_CONES = (None, "pyramid", "cone")
+# Each engine's physics step when `PhysicsSettings.time_step_s` is None. PyBullet: 1 ms, the
+# reference's step. MuJoCo: 1 ms too; at 2 ms (the step of MuJoCo's own quadruped models) the
+# oracle crossed 47 of 50 stone courses where 1 ms crosses 50 (docs/TASKS.md), so the cheaper
+# step waits for a measured speed gain that pays for that. The controller's periods are in
+# seconds, so they mean the same at any step.
+ENGINE_TIME_STEP_S = {"mujoco": 0.001, "pybullet": 0.001}
 
 
 @dataclass(frozen=True)
 class PhysicsSettings:
     """Simulator settings, defaults chosen by measurement (docs/ROBOT_AND_CONTROLLER.md)."""
 
-    time_step_s: float = 0.001
+    # None: the engine's (ENGINE_TIME_STEP_S); `for_engine` fills it in.
+    time_step_s: float | None = None
     solver_iterations: int = 20
     self_collision: bool = False
     # "pyramid", "cone", or None for the engine's default: MuJoCo's elliptic cone (the Coulomb
@@ -31,7 +38,7 @@ class PhysicsSettings:
         if self.friction_cone not in FRICTION_CONES:
             raise ConfigError(f"physics.friction_cone must be one of "
                               f"{', '.join(map(str, FRICTION_CONES))}, got {self.friction_cone!r}")
-        if not 0.0002 <= self.time_step_s <= 0.005:
+        if self.time_step_s is not None and not 0.0002 <= self.time_step_s <= 0.005:
             raise ConfigError(
                 f"physics.time_step_s must be in [0.0002, 0.005], got {self.time_step_s}")
         if not 1 <= self.solver_iterations <= 500:
@@ -41,3 +48,12 @@ class PhysicsSettings:
             raise ConfigError(f"physics.gravity_mps2 must be > 0, got {self.gravity_mps2}")
         if not self.foot_friction > 0:
             raise ConfigError(f"physics.foot_friction must be > 0, got {self.foot_friction}")
+
+    def for_engine(self, engine: str) -> PhysicsSettings:
+        """These settings with the engine's time step filled in where it is None."""
+        if self.time_step_s is not None:
+            return self
+        if engine not in ENGINE_TIME_STEP_S:
+            raise ConfigError(f"engine must be one of {', '.join(ENGINE_TIME_STEP_S)}, "
+                              f"got {engine!r}")
+        return replace(self, time_step_s=ENGINE_TIME_STEP_S[engine])

@@ -269,7 +269,7 @@ class Laikago:
 
     def settle(self, duration_s: float = 0.5) -> None:
         """Hold the standing pose with joint PD while the robot drops onto the ground."""
-        steps = int(round(duration_s / self.physics.time_step_s))
+        steps = int(round(duration_s / self.world.time_step_s))
         zeros = np.zeros(NUM_MOTORS)
         self.set_motor_model(gain_scale=self.motor_gain_scale)
         hold = MotorCommand(STANDING_URDF.copy(), zeros, np.full(NUM_MOTORS, SETTLE_KP),
