@@ -1,8 +1,6 @@
-description: 'PI-ARS on uneven stepping stones at one 2-core machine''s scale (8 directions,
-  800 episodes); overrides: seed=0 env.id=piars/UnevenSteppingStones-v0 ars.num_directions=16
-  ars.top_directions=8 eval.every=7 eval.episodes=10 eval.fixed_episodes=true eval.at_start=true
-  eval.seed=1000 eval.max_episode_steps=800 env.kwargs.engine=mujoco ars.step_size=0.02
-  ars.noise_std=0.02 train.max_episodes=5000 backend.name=serial train.progress=false'
+description: 'PI-ARS seed 0 of the campaign in docs/results/campaign.json: 5024 training
+  episodes on piars/UnevenSteppingStones-v0, 16 directions, top 8, step size 0.02,
+  noise 0.02; on the 50 final courses 1.88 m, success 0.00'
 algo: piars
 seed: 0
 env:
