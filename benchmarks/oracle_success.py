@@ -42,9 +42,7 @@ COURSES = {
 
 def run(make, policy, episodes: int, seed0: int, engine: str, verbose: bool = False,
         friction_cone: str | None = None, time_step_s: float | None = None) -> dict:
-    physics = PhysicsSettings(friction_cone=friction_cone)
-    if time_step_s is not None:
-        physics = replace(physics, time_step_s=time_step_s)
+    physics = PhysicsSettings(friction_cone=friction_cone, time_step_s=time_step_s)
     config = replace(LocomotionEnvConfig(), physics=physics)
     env = make(cameras=False, engine=engine, config=config)
     reasons: collections.Counter = collections.Counter()

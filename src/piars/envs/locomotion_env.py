@@ -48,7 +48,7 @@ from piars.envs.control.controller import (
     decode_action,
 )
 from piars.envs.physics import DEFAULT_ENGINE, check_engine, make_world
-from piars.envs.physics.settings import PhysicsSettings
+from piars.envs.physics.settings import PhysicsSettings, whole_steps
 from piars.envs.randomization import DynamicsRandomization
 from piars.envs.rendering import (
     CameraView,
@@ -97,8 +97,7 @@ class LocomotionEnvConfig:
         if not self.policy_dt_s > 0:
             raise ConfigError(f"policy_dt_s must be > 0, got {self.policy_dt_s}")
         if self.physics.time_step_s is not None:  # else checked once the engine fills it in
-            steps = self.policy_dt_s / self.physics.time_step_s
-            if not (abs(steps - round(steps)) < 1e-6 and round(steps) >= 1):
+            if whole_steps(self.policy_dt_s, self.physics.time_step_s) is None:
                 raise ConfigError(f"policy_dt_s must be a positive multiple of the physics time "
                                   f"step {self.physics.time_step_s}, got {self.policy_dt_s}")
         if not self.time_limit_s > 0:
@@ -117,7 +116,7 @@ class LocomotionEnvConfig:
     def physics_steps_per_policy_step(self) -> int:
         if self.physics.time_step_s is None:
             raise ConfigError("physics.time_step_s is the engine's: call for_engine(engine) first")
-        return int(round(self.policy_dt_s / self.physics.time_step_s))
+        return whole_steps(self.policy_dt_s, self.physics.time_step_s)
 
 
 class LocomotionEnv(gymnasium.Env):

@@ -35,6 +35,7 @@ from piars.envs.control import gait as gait_module
 from piars.envs.control import state_estimation, swing
 from piars.envs.control.gait import GaitParams, GaitScheduler, LegState
 from piars.envs.control.mpc import ConvexMPC, MPCDesired, MPCParams, MPCState, rotation_roll_pitch
+from piars.envs.physics.settings import whole_steps
 from piars.envs.physics.world import MotorCommand
 from piars.envs.robot import kinematics
 from piars.envs.robot.laikago import (
@@ -141,13 +142,6 @@ def decode_action(action: np.ndarray) -> np.ndarray:
     return _ACTION_MID + _ACTION_HALF * np.clip(a, -1.0, 1.0)
 
 
-def _whole_multiple(period_s: float, step_s: float) -> int | None:
-    """period_s / step_s when it is a whole number >= 1 (to 1e-6), else None."""
-    ratio = period_s / step_s
-    steps = round(ratio)
-    return steps if steps >= 1 and abs(ratio - steps) < 1e-6 else None
-
-
 @dataclass(frozen=True)
 class ControllerConfig:
     gait: GaitParams = gait_module.TROT
@@ -187,7 +181,7 @@ class ControllerConfig:
         if not 0.5 <= self.swing_trajectory_fraction <= 1.0:
             raise ConfigError("swing_trajectory_fraction must be in [0.5, 1], got "
                               f"{self.swing_trajectory_fraction}")
-        if _whole_multiple(self.mpc_period_s, self.control_period_s) is None:
+        if whole_steps(self.mpc_period_s, self.control_period_s) is None:
             raise ConfigError(
                 "mpc_period_s must be a positive multiple of control_period_s "
                 f"({self.control_period_s}), got {self.mpc_period_s}")
@@ -200,11 +194,11 @@ class LocomotionController:
         self.robot = robot
         self.config = config
         self.time_step_s = time_step_s
-        self.control_period_steps = _whole_multiple(config.control_period_s, time_step_s)
+        self.control_period_steps = whole_steps(config.control_period_s, time_step_s)
         if self.control_period_steps is None:
             raise ConfigError(f"controller.control_period_s must be a positive multiple of the "
                               f"physics time step {time_step_s} s, got {config.control_period_s}")
-        self.mpc_period_steps = self.control_period_steps * _whole_multiple(
+        self.mpc_period_steps = self.control_period_steps * whole_steps(
             config.mpc_period_s, config.control_period_s)
         self.control_dt_s = self.control_period_steps * time_step_s
         self.gait = GaitScheduler(config.gait)

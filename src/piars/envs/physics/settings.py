@@ -15,6 +15,14 @@ FRICTION_CONES = (None, "pyramid", "cone")
 ENGINE_TIME_STEP_S = {"mujoco": 0.001, "pybullet": 0.001}
 
 
+def whole_steps(period_s: float, step_s: float) -> int | None:
+    """period_s / step_s when it is a whole number >= 1 (to 1e-6), else None: how many physics
+    steps a period (a controller update, an MPC solve, a policy step) spans."""
+    ratio = period_s / step_s
+    steps = round(ratio)
+    return steps if steps >= 1 and abs(ratio - steps) < 1e-6 else None
+
+
 @dataclass(frozen=True)
 class PhysicsSettings:
     """Simulator settings, defaults chosen by measurement (docs/ROBOT_AND_CONTROLLER.md)."""
