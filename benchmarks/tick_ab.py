@@ -1,18 +1,24 @@
-"""A/B of the MuJoCo environment step's CPU time between two source trees, in one run.
+"""A/B of the MuJoCo environment step's CPU time between two source trees, in lockstep.
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/tick_ab.py --base BASE_TREE/src --new NEW_TREE/src
-    OPENBLAS_NUM_THREADS=1 python benchmarks/tick_ab.py --base B/src --new N/src --rounds 4 \
-        --seeds 0 1 2 --steps 200
+    OPENBLAS_NUM_THREADS=1 python benchmarks/tick_ab.py --base B/src --new N/src --pairs 300 \
+        --segment-steps 20
 
-Each round runs one child process with ``PYTHONPATH=BASE`` and then one with ``PYTHONPATH=NEW``
-(alternating, so that a change in the machine's load hits both alike). A child makes
-`piars/UnevenSteppingStones-v0` on MuJoCo (both cameras), runs a short warm-up episode (numba's
-cache, first-call costs), then for each seed resets and steps up to ``--steps`` policy steps with
-a seeded stream of random actions, and reports its process CPU time per policy step (resets not
-counted). Per round it prints the two figures and their ratio, at the end the line
-    RATIO new_over_base=<median of the per-round ratios>
-Below 1 means the new tree is faster. Python's and numba's caches go to a temporary folder per
-tree, so nothing is written into either source tree.
+Two child processes, one with ``PYTHONPATH=BASE`` and one with ``PYTHONPATH=NEW``, each make
+`piars/UnevenSteppingStones-v0` on MuJoCo (both cameras) and step the same stream of rollouts:
+episodes from seeds 0, 1, 2, ... with a seeded stream of random actions, reset (untimed) when an
+episode ends. They take turns: the parent asks one child for ``--segment-steps`` policy steps,
+then the other for the same steps of its own copy of the stream, and so on, the order swapped
+every pair. Where the two trees compute the same trajectories (the same
+`benchmarks/trajectory_digest.py` line), the two halves of a pair did the same simulation work a
+fraction of a second apart, so a change in the host's speed (on these machines the same code
+takes 4-8 ms per step from one ten-second stretch to the next) hits both alike. Prints per
+block of pairs the running figures and at the end
+    RATIO new_over_base=<median of the per-pair ratios> low=<x> high=<x> pairs=<n>
+    CPU base_ms_per_step=<x> new_ms_per_step=<x>
+with ``low``/``high`` the 2.5 and 97.5 percentiles of the median over bootstrap resamples of the
+pairs. Below 1 means the new tree is faster. Python's and numba's caches go to a temporary
+folder per tree, so nothing is written into either source tree.
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 TASK = "piars/UnevenSteppingStones-v0"
 
 CHILD = r"""
@@ -34,63 +42,113 @@ limit_threads()
 import gymnasium as gym
 import numpy as np
 import piars.envs  # noqa: F401  (registers the tasks)
-task, steps, seeds = sys.argv[1], int(sys.argv[2]), [int(s) for s in sys.argv[3:]]
-env = gym.make(task, engine="mujoco")
+env = gym.make(sys.argv[1], engine="mujoco")
 env.reset(seed=1000)
 for _ in range(20):  # warm-up: compiled kernels loaded, first-call costs paid
     env.step(np.zeros(env.action_space.shape, dtype=np.float32))
-cpu_s = 0.0
-n = 0
-for seed in seeds:
+episode = 0
+def start(seed):
     env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
+    return np.random.default_rng(seed)
+rng = start(episode)
+print("READY", flush=True)
+for line in sys.stdin:
+    steps = int(line)
+    if steps <= 0:
+        break
+    cpu_s = 0.0
     for _ in range(steps):
         action = rng.uniform(-0.3, 0.3, env.action_space.shape).astype(np.float32)
         t0 = time.process_time()
         *_, terminated, truncated, _info = env.step(action)
         cpu_s += time.process_time() - t0
-        n += 1
         if terminated or truncated:
-            break
-print(f"CHILD cpu_ms_per_step={1e3 * cpu_s / n:.4f} steps={n}")
+            episode += 1
+            rng = start(episode)
+    print(f"CPU {cpu_s!r}", flush=True)
 """
 
 
-def run_child(src: str, cache_root: Path, label: str, steps: int, seeds: list[int]) -> float:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = src
-    env["OPENBLAS_NUM_THREADS"] = "1"
-    env["PYTHONPYCACHEPREFIX"] = str(cache_root / label / "py")
-    env["NUMBA_CACHE_DIR"] = str(cache_root / label / "numba")
-    out = subprocess.run(
-        [sys.executable, "-c", CHILD, TASK, str(steps), *map(str, seeds)],
-        env=env, capture_output=True, text=True, check=False)
-    if out.returncode != 0:
-        raise RuntimeError(f"child for {src} failed:\n{out.stderr[-3000:]}")
-    line = next(ln for ln in out.stdout.splitlines() if ln.startswith("CHILD "))
-    return float(line.split("cpu_ms_per_step=")[1].split()[0])
+class Child:
+    """One tree's environment in its own process, stepping on request."""
+
+    def __init__(self, src: str, cache_root: Path, label: str) -> None:
+        env = dict(os.environ)
+        env["PYTHONPATH"] = src
+        env["OPENBLAS_NUM_THREADS"] = "1"
+        env["PYTHONPYCACHEPREFIX"] = str(cache_root / label / "py")
+        env["NUMBA_CACHE_DIR"] = str(cache_root / label / "numba")
+        self.label = label
+        self.proc = subprocess.Popen([sys.executable, "-c", CHILD, TASK], env=env, text=True,
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        self._expect("READY")
+
+    def _expect(self, word: str) -> str:
+        line = self.proc.stdout.readline()
+        if not line.startswith(word):
+            self.proc.kill()
+            raise RuntimeError(f"the {self.label} child stopped (exit {self.proc.wait()}); "
+                               f"its error is above")
+        return line
+
+    def step(self, steps: int) -> float:
+        self.proc.stdin.write(f"{steps}\n")
+        self.proc.stdin.flush()
+        return float(self._expect("CPU").split()[1])
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.stdin.write("0\n")
+            self.proc.stdin.flush()
+            self.proc.wait()
+
+
+def bootstrap_median_interval(ratios: np.ndarray, seed: int = 0, draws: int = 2000
+                              ) -> tuple[float, float]:
+    rng = np.random.default_rng(seed)
+    medians = np.median(rng.choice(ratios, size=(draws, ratios.size)), axis=1)
+    return float(np.percentile(medians, 2.5)), float(np.percentile(medians, 97.5))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", required=True, help="source tree A (the folder holding piars/)")
     parser.add_argument("--new", required=True, help="source tree B")
-    parser.add_argument("--rounds", type=int, default=4)
-    parser.add_argument("--steps", type=int, default=200, help="policy steps per seed at most")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--pairs", type=int, default=300, help="segment pairs to time")
+    parser.add_argument("--segment-steps", type=int, default=20,
+                        help="policy steps per segment (one side of a pair)")
     args = parser.parse_args()
+    if args.pairs < 1 or args.segment_steps < 1:
+        parser.error("--pairs and --segment-steps must be >= 1")
     cache_root = Path(tempfile.gettempdir()) / "piars_tick_ab"
-    # One untimed child per tree first: it fills that tree's numba cache.
-    for label, src in (("base", args.base), ("new", args.new)):
-        run_child(src, cache_root, label, 1, args.seeds[:1])
-    ratios = []
-    for r in range(args.rounds):
-        base_ms = run_child(args.base, cache_root, "base", args.steps, args.seeds)
-        new_ms = run_child(args.new, cache_root, "new", args.steps, args.seeds)
-        ratios.append(new_ms / base_ms)
-        print(f"round {r}: base_cpu_ms_per_step={base_ms:.3f} new_cpu_ms_per_step={new_ms:.3f} "
-              f"ratio={ratios[-1]:.3f}", flush=True)
-    print(f"RATIO new_over_base={statistics.median(ratios):.3f}")
+    base = Child(args.base, cache_root, "base")
+    new = Child(args.new, cache_root, "new")
+    try:
+        base_s, new_s = [], []
+        for pair in range(args.pairs):
+            if pair % 2 == 0:
+                b = base.step(args.segment_steps)
+                n = new.step(args.segment_steps)
+            else:
+                n = new.step(args.segment_steps)
+                b = base.step(args.segment_steps)
+            base_s.append(b)
+            new_s.append(n)
+            if (pair + 1) % 50 == 0:
+                ratios = np.array(new_s) / np.array(base_s)
+                print(f"pairs {pair + 1}: median ratio {statistics.median(ratios):.3f}, "
+                      f"base {1e3 * sum(base_s) / (len(base_s) * args.segment_steps):.3f} "
+                      f"ms/step", flush=True)
+    finally:
+        base.close()
+        new.close()
+    ratios = np.array(new_s) / np.array(base_s)
+    low, high = bootstrap_median_interval(ratios)
+    steps = args.pairs * args.segment_steps
+    print(f"RATIO new_over_base={np.median(ratios):.4f} low={low:.4f} high={high:.4f} "
+          f"pairs={args.pairs}")
+    print(f"CPU base_ms_per_step={1e3 * sum(base_s) / steps:.4f} "
+          f"new_ms_per_step={1e3 * sum(new_s) / steps:.4f}")
 
 
 if __name__ == "__main__":
