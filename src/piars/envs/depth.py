@@ -87,10 +87,28 @@ def add_sensor_noise(depth_m: np.ndarray, rng: np.random.Generator,
     if not params.enabled:
         return depth
     height, width = depth.shape
+    # The random draws stay here, in their order, shapes and dtypes: the stream is unchanged.
+    normal = rng.standard_normal((height, width), dtype=np.float32)
+    dropout_u = rng.random((height, width), dtype=np.float32)
+    edges = params.edge_dropout_probability > 0.0
+    edge_u = rng.random((height, width), dtype=np.float32) if edges else dropout_u
+    source = np.asarray(depth_m)
+    far = params.far_dropout and depth_range is not None
+    # numpy's weak Python floats: the limits in float32, the edge threshold in the source dtype
+    f32 = np.float32
+    far_m = f32(depth_range.far_m) if far else f32(np.inf)
+    if source.dtype in (np.float32, np.float64):
+        _noise_and_dropout(
+            depth, np.ascontiguousarray(source), normal, dropout_u, edge_u,
+            f32(params.std_base_m), f32(params.std_quadratic_per_m),
+            f32(params.dropout_probability), edges, source.dtype.type(params.edge_threshold_m),
+            f32(params.edge_dropout_probability), far, far_m)
+        return depth
+    # other dtypes (integer frames, whose np.diff wraps) keep numpy's own arithmetic
     std_m = (params.std_base_m + params.std_quadratic_per_m * depth * depth).astype(np.float32)
-    depth += std_m * rng.standard_normal((height, width), dtype=np.float32)
-    missing = rng.random((height, width), dtype=np.float32) < params.dropout_probability
-    if params.edge_dropout_probability > 0.0:
+    depth += std_m * normal
+    missing = dropout_u < params.dropout_probability
+    if edges:
         # A pixel is on an edge when a 4-neighbour differs by more than the threshold.
         edge = np.zeros((height, width), dtype=bool)
         jump_x = np.abs(np.diff(depth_m, axis=1)) > params.edge_threshold_m
@@ -99,12 +117,42 @@ def add_sensor_noise(depth_m: np.ndarray, rng: np.random.Generator,
         edge[:, :-1] |= jump_x
         edge[1:, :] |= jump_y
         edge[:-1, :] |= jump_y
-        edge &= rng.random((height, width), dtype=np.float32) < params.edge_dropout_probability
+        edge &= edge_u < params.edge_dropout_probability
         missing |= edge
-    if params.far_dropout and depth_range is not None:
+    if far:
         missing |= depth > depth_range.far_m
     depth[missing] = 0.0
     return depth
+
+
+@numba.njit(cache=True, nogil=True)
+def _noise_and_dropout(depth: np.ndarray, source: np.ndarray, normal: np.ndarray,
+                       dropout_u: np.ndarray, edge_u: np.ndarray, std_base_m: np.float32,
+                       std_quadratic_per_m: np.float32, dropout_p: np.float32, edges: bool,
+                       edge_threshold_m: float, edge_p: np.float32, far: bool,
+                       far_m: np.float32) -> None:
+    """add_sensor_noise's arithmetic in one pass over ``depth`` (the float32 copy of
+    ``source``): the depth-dependent error (float32, in numpy's order), then a pixel goes
+    missing (0) on random dropout, on an edge drawn by ``edge_u`` (a 4-neighbour of ``source``
+    differs by more than the threshold) or beyond ``far_m``."""
+    height, width = depth.shape
+    for y in range(height):
+        for x in range(width):
+            value = depth[y, x]
+            std_m = std_base_m + std_quadratic_per_m * value * value
+            value = value + std_m * normal[y, x]
+            missing = dropout_u[y, x] < dropout_p
+            if edges and not missing and edge_u[y, x] < edge_p:
+                here = source[y, x]
+                on_edge = (
+                    (x > 0 and abs(here - source[y, x - 1]) > edge_threshold_m)
+                    or (x + 1 < width and abs(source[y, x + 1] - here) > edge_threshold_m)
+                    or (y > 0 and abs(here - source[y - 1, x]) > edge_threshold_m)
+                    or (y + 1 < height and abs(source[y + 1, x] - here) > edge_threshold_m))
+                missing = on_edge
+            if far and value > far_m:
+                missing = True
+            depth[y, x] = np.float32(0.0) if missing else value
 
 
 def process_depth(raw_depth_m: np.ndarray, depth_range: DepthRange,
