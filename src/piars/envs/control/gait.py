@@ -13,6 +13,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from piars.errors import ConfigError
@@ -81,15 +82,12 @@ class GaitScheduler:
         self.swing_duration_s = float(params.swing_duration_s)
         self._cycle_s = float(params.cycle_duration_s)
         self._offsets_s = np.asarray(params.initial_phases, dtype=np.float64) * self._cycle_s
-        self._offsets_list = self._offsets_s.tolist()
         self.leg_states = np.zeros(NUM_LEGS, dtype=np.int64)
         self.desired_leg_states = np.zeros(NUM_LEGS, dtype=np.int64)
         self.normalized_phase = np.zeros(NUM_LEGS)
         self.lifted_off = np.zeros(NUM_LEGS, dtype=bool)
         self.time_s = 0.0
         self._early_latched = np.zeros(NUM_LEGS, dtype=bool)
-        self._latched_list = [False] * NUM_LEGS
-        self._step_times: dict[tuple[int, float], np.ndarray] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -99,7 +97,6 @@ class GaitScheduler:
         self.time_s = 0.0
         self.lifted_off[:] = False
         self._early_latched[:] = False
-        self._latched_list = [False] * NUM_LEGS
         self._schedule_at(0.0, self.desired_leg_states, self.normalized_phase)
         self.normalized_phase[self.desired_leg_states == LegState.SWING] = 0.0
         self.desired_leg_states[:] = LegState.STANCE
@@ -118,39 +115,13 @@ class GaitScheduler:
 
     def update(self, time_s: float, foot_contacts: np.ndarray) -> None:
         """Advance to `time_s` (seconds since reset) with the measured contacts (bool (4,))."""
-        contacts = np.asarray(foot_contacts, dtype=bool).reshape(NUM_LEGS).tolist()
+        contacts = np.ascontiguousarray(
+            np.asarray(foot_contacts, dtype=bool).reshape(NUM_LEGS))
         self.time_s = float(time_s)
-        # A plain loop over four legs: several times faster than numpy on 4-element arrays.
-        t = self.time_s + _TIME_EPS_S
-        stance_s, swing_s, cycle_s = self.stance_duration_s, self.swing_duration_s, self._cycle_s
-        check = self.contact_check_phase
-        desired, states, phases, lifted = [], [], [], []
-        latched = self._latched_list
-        previous = self.desired_leg_states.tolist()
-        for leg in range(NUM_LEGS):
-            in_cycle = (t + self._offsets_list[leg]) % cycle_s
-            if in_cycle < stance_s:
-                phase = min(in_cycle / stance_s, _PHASE_MAX)
-                desired.append(_STANCE)
-                lifted.append(False)
-                latched[leg] = False
-                states.append(_LOST if phase >= check and not contacts[leg] else _STANCE)
-            else:
-                phase = min((in_cycle - stance_s) / swing_s, _PHASE_MAX)
-                new_swing = previous[leg] != _SWING
-                desired.append(_SWING)
-                lifted.append(new_swing)
-                if new_swing:
-                    latched[leg] = False  # a new swing clears the early-contact latch
-                if phase >= check and contacts[leg]:
-                    latched[leg] = True
-                states.append(_EARLY if latched[leg] else _SWING)
-            phases.append(phase)
-        self._early_latched[:] = latched
-        self.desired_leg_states[:] = desired
-        self.leg_states[:] = states
-        self.normalized_phase[:] = phases
-        self.lifted_off[:] = lifted
+        _update_legs(self.time_s + _TIME_EPS_S, self._offsets_s, self.stance_duration_s,
+                     self.swing_duration_s, self._cycle_s, self.contact_check_phase, contacts,
+                     self._early_latched, self.desired_leg_states, self.leg_states,
+                     self.normalized_phase, self.lifted_off)
 
     def contact_schedule(self, horizon_steps: int, dt_s: float) -> np.ndarray:
         """Planned stance, bool (horizon_steps, 4); step k covers [t + k dt, t + (k+1) dt).
@@ -159,20 +130,10 @@ class GaitScheduler:
         not). Later steps follow the schedule, except that a leg latched in early contact stays
         in stance for the rest of its current swing, as the controller will treat it.
         """
-        key = (horizon_steps, dt_s)
-        step_times = self._step_times.get(key)
-        if step_times is None:
-            step_times = np.arange(horizon_steps, dtype=np.float64)[:, None] * dt_s
-            self._step_times[key] = step_times
-        in_cycle_s = np.mod(step_times + self._now_offsets(), self._cycle_s)
-        plan = in_cycle_s < self.stance_duration_s
-        if any(self._latched_list):
-            # Remaining time of the current swing, measured from now.
-            swing_left_s = (1.0 - self.normalized_phase) * self.swing_duration_s
-            within = step_times < swing_left_s[None, :] - _TIME_EPS_S
-            plan |= within & self._early_latched[None, :]
-        states = self.leg_states
-        plan[0] = (states == _STANCE) | (states == _EARLY)
+        plan = np.empty((horizon_steps, NUM_LEGS), dtype=bool)
+        _plan_contacts(self.time_s + _TIME_EPS_S, float(dt_s), self._offsets_s,
+                       self.stance_duration_s, self.swing_duration_s, self._cycle_s,
+                       self._early_latched, self.normalized_phase, self.leg_states, plan)
         return plan
 
     def _now_offsets(self) -> np.ndarray:
@@ -185,3 +146,53 @@ class GaitScheduler:
             self.normalized_phase - 1.0,
             self.normalized_phase,
         )
+
+
+@numba.njit(cache=True, nogil=True)
+def _update_legs(t_s: float, offsets_s: np.ndarray, stance_s: float, swing_s: float,
+                 cycle_s: float, check_phase: float, contacts: np.ndarray,
+                 latched: np.ndarray, desired_out: np.ndarray, states_out: np.ndarray,
+                 phases_out: np.ndarray, lifted_out: np.ndarray) -> None:
+    """GaitScheduler.update for the four legs (``t_s`` includes the boundary guard); the
+    early-contact latch in ``latched`` is read and written, the desired state read as the
+    previous one before it is overwritten."""
+    for leg in range(NUM_LEGS):
+        in_cycle = (t_s + offsets_s[leg]) % cycle_s
+        if in_cycle < stance_s:
+            phase = min(in_cycle / stance_s, _PHASE_MAX)
+            new_swing = False
+            latched[leg] = False
+            lost = phase >= check_phase and not contacts[leg]
+            desired_out[leg] = _STANCE
+            states_out[leg] = _LOST if lost else _STANCE
+        else:
+            phase = min((in_cycle - stance_s) / swing_s, _PHASE_MAX)
+            new_swing = desired_out[leg] != _SWING
+            if new_swing:
+                latched[leg] = False  # a new swing clears the early-contact latch
+            if phase >= check_phase and contacts[leg]:
+                latched[leg] = True
+            desired_out[leg] = _SWING
+            states_out[leg] = _EARLY if latched[leg] else _SWING
+        phases_out[leg] = phase
+        lifted_out[leg] = new_swing
+
+
+@numba.njit(cache=True, nogil=True)
+def _plan_contacts(now_s: float, dt_s: float, offsets_s: np.ndarray, stance_s: float,
+                   swing_s: float, cycle_s: float, latched: np.ndarray, phases: np.ndarray,
+                   states: np.ndarray, plan: np.ndarray) -> None:
+    """GaitScheduler.contact_schedule into ``plan`` (horizon, 4); ``now_s`` includes the
+    boundary guard. The same float operations in the same order as the numpy original
+    (``k * dt + (now + offset)``, its mod, the remaining swing ``(1 - phase) * swing_s``)."""
+    for k in range(plan.shape[0]):
+        step_s = float(k) * dt_s
+        for leg in range(NUM_LEGS):
+            if k == 0:
+                state = states[leg]
+                plan[0, leg] = state == _STANCE or state == _EARLY
+                continue
+            stance = (step_s + (now_s + offsets_s[leg])) % cycle_s < stance_s
+            if not stance and latched[leg]:
+                stance = step_s < (1.0 - phases[leg]) * swing_s - _TIME_EPS_S
+            plan[k, leg] = stance
