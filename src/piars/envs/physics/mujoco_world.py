@@ -81,6 +81,7 @@ SOLVER_TOLERANCE = 1e-8
 PLATFORM_SERVO_OMEGA_RADPS = 100.0
 PLATFORM_SERVO_DAMPING_RATIO = 0.7
 _NO_HIT = -1
+_WARN_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)  # an index into MjData.warning
 ROBOT_PREFIX = "laikago/"  # the robot's names in the world model
 _ALL_GROUPS = np.ones(6, dtype=np.uint8)
 _TERRAIN_GROUPS = np.zeros(6, dtype=np.uint8)
@@ -332,6 +333,7 @@ class MuJoCoWorld:
         # MjData costs a new array object each time).
         self._qpos, self._qvel, self._xmat = d.qpos, d.qvel, d.xmat
         self._act, self._ctrl = d.act, d.ctrl
+        self._warning_counts = d.warning.number  # (mjNWARNING,) a view, read every step
         self._gainprm, self._biasprm = m.actuator_gainprm, m.actuator_biasprm
         self._elliptic = int(m.opt.cone) != int(mujoco.mjtCone.mjCONE_PYRAMIDAL)
         self._toe_contacts = np.empty(16, dtype=np.int64)
@@ -544,7 +546,7 @@ class MuJoCoWorld:
         mujoco.mj_step(m, d, nstep=steps)
         if move_platforms:
             self._time_s += steps * self.time_step_s
-        bad = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        bad = int(self._warning_counts[_WARN_BADQACC])
         if bad != self._bad_qacc:
             # MuJoCo has reset the state after a non-finite acceleration: the step blew up.
             self._bad_qacc = bad
