@@ -153,6 +153,20 @@ class MPCSolution:
 
 
 @numba.njit(cache=True, nogil=True)
+def _all_finite(x0: np.ndarray, desired_v: np.ndarray, desired: np.ndarray,
+                feet: np.ndarray) -> bool:
+    """No NaN or inf in the solver's inputs (one compiled call for four np.isfinite().all())."""
+    for values in (x0.ravel(), desired_v.ravel(), desired.ravel()):
+        for v in values:
+            if not math.isfinite(v):
+                return False
+    for v in feet.ravel():
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
 def rotation_roll_pitch(roll_rad: float, pitch_rad: float) -> np.ndarray:
     """R = Ry(pitch) Rx(roll): the yaw frame from the base frame (Rz Ry Rx with yaw = 0).
     Compiled, so that `_condensed_qp` calls the same function."""
@@ -466,12 +480,7 @@ class ConvexMPC:
             )
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"MPC state or desired has a wrong shape or type: {exc}") from exc
-        if not (
-            np.isfinite(x0).all()
-            and np.isfinite(des_v).all()
-            and np.isfinite(des).all()
-            and np.isfinite(feet).all()
-        ):
+        if not _all_finite(x0, des_v, des, feet):
             return self._failure("non-finite input", t0)
         if abs(state.pitch_rad) > 1.4:
             return self._failure("pitch out of the model's range", t0)
