@@ -128,6 +128,27 @@ def _write_motor_command(states, q, q_ik, jac, f_base, swing_kp, kp, q_des, qd_d
                                         + jac[leg, 2, i] * f_base[leg, 2])
 
 
+@numba.njit(cache=True, nogil=True)
+def _stance_contacts(states, foot_contacts) -> np.ndarray:
+    """A new bool (4,): the legs in stance or early contact whose foot touches the ground."""
+    out = np.empty(4, dtype=np.bool_)
+    for leg in range(4):
+        state = states[leg]
+        out[leg] = (state == _STANCE_LIKE[0] or state == _STANCE_LIKE[1]) and foot_contacts[leg]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _record_touchdowns(previous_states, states, feet_base, touchdown_positions_base) -> None:
+    """Where each leg that was swinging and is now in stance (or early contact) landed."""
+    for leg in range(4):
+        state = states[leg]
+        if previous_states[leg] == _SWING and (state == _STANCE_LIKE[0]
+                                              or state == _STANCE_LIKE[1]):
+            for i in range(3):
+                touchdown_positions_base[leg, i] = feet_base[leg, i]
+
+
 def decode_action(action: np.ndarray) -> np.ndarray:
     """Physical command values (20,) from a normalised action; raises ValueError on bad input."""
     a = np.asarray(action, dtype=np.float64)
@@ -282,9 +303,7 @@ class LocomotionController:
         roll, pitch = float(s.rpy_rad[0]), float(s.rpy_rad[1])
         rot_rp = rotation_roll_pitch(roll, pitch)  # yaw frame from base frame
         feet, jac, q = self.foot_positions_base, self.foot_jacobians_base, self._q_sensed
-        states = self.gait.leg_states.tolist()
         cmd = self.command
-        prev = self._previous_leg_states
         # New swings: remember where they start and take the newest command's target.
         if self.gait.lifted_off.any():
             for leg in np.flatnonzero(self.gait.lifted_off):
@@ -292,9 +311,8 @@ class LocomotionController:
                 self.landing_xy[leg] = NOMINAL_FOOTHOLDS_XY[leg] + cmd[3 * leg: 3 * leg + 2]
                 self.landing_dz[leg] = cmd[3 * leg + 2]
                 self.swing_height_m[leg] = cmd[12 + leg]
-        for leg in range(4):
-            if prev[leg] == _SWING and states[leg] in _STANCE_LIKE:
-                self.touchdown_positions_base[leg] = feet[leg]
+        _record_touchdowns(self._previous_leg_states, self.gait.leg_states, feet,
+                           self.touchdown_positions_base)
 
         self._update_desired_velocity()
         self._update_corrections(s)
@@ -318,10 +336,9 @@ class LocomotionController:
         self.foot_positions_base = feet
         self.foot_jacobians_base = jac
         foot_vel = (jac @ s.joint_velocities_radps.reshape(4, 3, 1))[:, :, 0]
-        # Plain ints: comparing numpy arrays with IntEnum members costs an enum lookup each time.
-        prev = self.gait.leg_states.tolist()
+        prev = self.gait.leg_states.copy()  # the states before the gait's update below
         self._previous_leg_states = prev
-        stance_contact = np.array([st in _STANCE_LIKE for st in prev]) & s.foot_contacts
+        stance_contact = _stance_contacts(prev, s.foot_contacts)
         self.estimator.update(self.control_dt_s, s.accelerometer_base_mps2, rot,
                               s.gyro_base_radps, feet, foot_vel, stance_contact)
         self.velocity_yaw = self.estimator.velocity_yaw
