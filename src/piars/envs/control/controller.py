@@ -149,6 +149,33 @@ def _record_touchdowns(previous_states, states, feet_base, touchdown_positions_b
                 touchdown_positions_base[leg, i] = feet_base[leg, i]
 
 
+@numba.njit(cache=True, nogil=True)
+def _raibert_velocity(desired_states, landing_xy, nominal_xy, velocity_yaw, half_swing_s, kx,
+                      ky, limit_mps):
+    """(False, _) with no leg scheduled in swing, else (True, a new (2,) desired CoM velocity):
+    the mean commanded foothold offset of the swing legs, inverted through Raibert's rule and
+    clipped to +-limit (Python's min/max, a NaN gives -limit)."""
+    n = 0
+    mean_x = 0.0
+    mean_y = 0.0
+    for leg in range(4):
+        if desired_states[leg] == _SWING:
+            n += 1
+            mean_x += landing_xy[leg, 0] - nominal_xy[leg, 0]
+            mean_y += landing_xy[leg, 1] - nominal_xy[leg, 1]
+    velocity_xy = np.empty(2)
+    if n == 0:
+        return False, velocity_xy
+    mean_x /= n
+    mean_y /= n
+    for axis, mean, gain in ((0, mean_x, kx), (1, mean_y, ky)):
+        v = velocity_yaw[axis]
+        value = v + (mean - half_swing_s * v) / gain
+        value = value if value > -limit_mps else -limit_mps  # max(-limit, value)
+        velocity_xy[axis] = value if value < limit_mps else limit_mps  # min(limit, value)
+    return True, velocity_xy
+
+
 def decode_action(action: np.ndarray) -> np.ndarray:
     """Physical command values (20,) from a normalised action; raises ValueError on bad input."""
     a = np.asarray(action, dtype=np.float64)
@@ -360,21 +387,13 @@ class LocomotionController:
 
     def _update_desired_velocity(self) -> None:
         """Inverse Raibert: the CoM velocity at which the commanded footholds are neutral."""
-        swinging = [i for i, st in enumerate(self.gait.desired_leg_states.tolist())
-                    if st == _SWING]
-        if not swinging:
-            return
-        vx, vy = float(self.velocity_yaw[0]), float(self.velocity_yaw[1])
-        half_t = 0.5 * self.gait.swing_duration_s
         kx, ky = self.config.raibert_gain_xy
-        offsets = (self.landing_xy - NOMINAL_FOOTHOLDS_XY).tolist()
-        n = len(swinging)
-        mean_x = sum(offsets[i][0] for i in swinging) / n
-        mean_y = sum(offsets[i][1] for i in swinging) / n
-        limit = self.config.max_desired_speed_mps
-        self.desired_velocity_xy = np.array([
-            min(limit, max(-limit, vx + (mean_x - half_t * vx) / kx)),
-            min(limit, max(-limit, vy + (mean_y - half_t * vy) / ky))])
+        any_swing, velocity_xy = _raibert_velocity(
+            self.gait.desired_leg_states, self.landing_xy, NOMINAL_FOOTHOLDS_XY,
+            self.velocity_yaw, 0.5 * self.gait.swing_duration_s, float(kx), float(ky),
+            float(self.config.max_desired_speed_mps))
+        if any_swing:
+            self.desired_velocity_xy = velocity_xy
 
     def _update_corrections(self, s: SensorReadings) -> None:
         cfg = self.config
