@@ -176,6 +176,36 @@ def _raibert_velocity(desired_states, landing_xy, nominal_xy, velocity_yaw, half
     return True, velocity_xy
 
 
+@numba.njit(cache=True, nogil=True)
+def _integrate_corrections(cmd, rpy_rad, dt_s, heading_ref_rad, max_heading_error_rad,
+                           heading_gain_per_s, attitude_gain_per_s, max_attitude_correction_rad,
+                           attitude_correction_rad, height_correction_m, height_gain_per_s,
+                           com_height_m, max_height_correction_m):
+    """The heading, attitude and height integrators of one update: returns (heading_ref_rad,
+    desired_yaw_rate_radps, height_correction_m) and updates ``attitude_correction_rad`` in
+    place. Python's float operations in their order; ``_clip`` is Python's min(l, max(-l, v))."""
+    yaw = rpy_rad[2]
+    heading_ref_rad += cmd[19] * dt_s
+    error = (heading_ref_rad - yaw + np.pi) % (2.0 * np.pi) - np.pi
+    if abs(error) > max_heading_error_rad:  # anti-windup: never chase more than the limit
+        error = _clip(error, max_heading_error_rad)
+        heading_ref_rad = yaw + error
+    yaw_rate_radps = cmd[19] + heading_gain_per_s * error
+    ki = attitude_gain_per_s * dt_s
+    for axis in range(2):
+        value = attitude_correction_rad[axis] + ki * (cmd[17 + axis] - rpy_rad[axis])
+        attitude_correction_rad[axis] = _clip(value, max_attitude_correction_rad)
+    height_correction_m += height_gain_per_s * dt_s * (cmd[16] - com_height_m)
+    return heading_ref_rad, yaw_rate_radps, _clip(height_correction_m, max_height_correction_m)
+
+
+@numba.njit(cache=True, nogil=True)
+def _clip(value, limit):
+    """Python's min(limit, max(-limit, value)), NaN included (it gives -limit)."""
+    value = value if value > -limit else -limit
+    return value if value < limit else limit
+
+
 def decode_action(action: np.ndarray) -> np.ndarray:
     """Physical command values (20,) from a normalised action; raises ValueError on bad input."""
     a = np.asarray(action, dtype=np.float64)
@@ -397,29 +427,17 @@ class LocomotionController:
 
     def _update_corrections(self, s: SensorReadings) -> None:
         cfg = self.config
-        cmd = self.command
-        dt = self.control_dt_s
         yaw = float(s.rpy_rad[2])
         if self.heading_ref_rad is None:
             self.heading_ref_rad = yaw
-        self.heading_ref_rad += float(cmd[19]) * dt
-        error = (self.heading_ref_rad - yaw + np.pi) % (2.0 * np.pi) - np.pi
-        limit = cfg.max_heading_error_rad
-        if abs(error) > limit:  # anti-windup: never chase more than `limit` of lost heading
-            error = min(limit, max(-limit, error))
-            self.heading_ref_rad = yaw + error
-        self.desired_yaw_rate_radps = float(cmd[19]) + cfg.heading_gain_per_s * error
-        # Plain floats: numpy calls on two-element arrays cost more than the arithmetic.
-        ki = cfg.attitude_integral_gain_per_s * dt
-        limit = cfg.max_attitude_correction_rad
-        correction = self.attitude_correction_rad
-        for axis in range(2):
-            value = float(correction[axis]) + ki * (float(cmd[17 + axis]) - float(s.rpy_rad[axis]))
-            correction[axis] = min(limit, max(-limit, value))
-        self.height_correction_m += cfg.height_integral_gain_per_s * dt * (
-            float(cmd[16]) - self.com_height_m)
-        limit = cfg.max_height_correction_m
-        self.height_correction_m = min(limit, max(-limit, float(self.height_correction_m)))
+        self.heading_ref_rad, self.desired_yaw_rate_radps, self.height_correction_m = (
+            _integrate_corrections(
+                self.command, s.rpy_rad, self.control_dt_s, self.heading_ref_rad,
+                float(cfg.max_heading_error_rad), float(cfg.heading_gain_per_s),
+                float(cfg.attitude_integral_gain_per_s), float(cfg.max_attitude_correction_rad),
+                self.attitude_correction_rad, float(self.height_correction_m),
+                float(cfg.height_integral_gain_per_s), self.com_height_m,
+                float(cfg.max_height_correction_m)))
 
     def _solve_mpc(self, roll, pitch, rot_rp, feet, s: SensorReadings) -> str | None:
         cmd = self.command
