@@ -324,6 +324,26 @@ class _Pattern:
         self.cold_z[:, 2] = 1.0 / per_step  # weight shared evenly, in units of m*g
 
 
+# Every controller of a process shares the index maps: they depend on the schedule alone, and
+# a new controller per episode would otherwise rebuild the few dozen schedules of a trot (tens
+# of microseconds each) every episode. The key's length carries the horizon.
+_PATTERNS: dict[bytes, _Pattern] = {}
+
+
+def _pattern_for(schedule: np.ndarray) -> _Pattern | None:
+    """The index maps of a (horizon, 4) bool contact schedule; None when no leg is in stance."""
+    key = schedule.tobytes()
+    pattern = _PATTERNS.get(key)
+    if pattern is None:
+        if not schedule.any():
+            return None
+        if len(_PATTERNS) >= _MAX_PATTERNS:
+            _PATTERNS.clear()
+        pattern = _Pattern(schedule.copy())
+        _PATTERNS[key] = pattern
+    return pattern
+
+
 class ConvexMPC:
     """Stance-force MPC. One instance per robot; keeps its QP solvers and warm start."""
 
@@ -353,7 +373,6 @@ class ConvexMPC:
         self._reg = p.force_regularization * self._mg**2
         # Linear acceleration per unit force (m*g units): g.
         self._linear_acc = self._mg / p.mass_kg
-        self._patterns: dict[bytes, _Pattern] = {}
         self._a_cont = np.zeros((STATE_DIM, STATE_DIM))
         self._a_cont[3:6, 9:12] = np.eye(3)
         self._a_cont[11, 12] = 1.0
@@ -368,18 +387,6 @@ class ConvexMPC:
         self._prev_on = np.zeros((h, NUM_LEGS), dtype=bool)
         self._have_prev = False
         self.reset()
-
-    def _pattern(self, schedule: np.ndarray) -> _Pattern | None:
-        key = schedule.tobytes()
-        pattern = self._patterns.get(key)
-        if pattern is None:
-            if not schedule.any():
-                return None
-            if len(self._patterns) >= _MAX_PATTERNS:
-                self._patterns.clear()
-            pattern = _Pattern(schedule.copy())
-            self._patterns[key] = pattern
-        return pattern
 
     def reset(self) -> None:
         """Forget the warm start."""
@@ -485,7 +492,7 @@ class ConvexMPC:
         if abs(state.pitch_rad) > 1.4:
             return self._failure("pitch out of the model's range", t0)
 
-        pattern = self._pattern(schedule)
+        pattern = _pattern_for(schedule)
         if pattern is None:
             # Nothing on the ground over the whole horizon: no force to plan, not a failure.
             build_s = time.perf_counter() - t0

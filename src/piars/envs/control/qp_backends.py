@@ -17,6 +17,7 @@ where an upper one is.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -71,8 +72,22 @@ class StanceQP(Protocol):
 def stance_constraints(
     num_forces: int, params: QPParams
 ) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:
-    """A (CSC, 5 rows per force), l and u of the force bounds and friction pyramids."""
-    mu = params.friction_coeff
+    """A (CSC, 5 rows per force), l and u of the force bounds and friction pyramids (the
+    caller's own copies)."""
+    a_mat, lower, upper = _stance_constraints(num_forces, *_bounds_key(params))
+    return a_mat.copy(), lower.copy(), upper.copy()
+
+
+def _bounds_key(params: QPParams) -> tuple[float, float, float]:
+    return (float(params.friction_coeff), float(params.fz_min_factor),
+            float(params.fz_max_factor))
+
+
+# The constant data of the QPs are cached for the whole process: a new controller per episode
+# builds new solvers, and scipy's kron and the dense copies cost ~0.1 ms per problem size.
+@functools.lru_cache(maxsize=256)
+def _stance_constraints(num_forces: int, mu: float, fz_min_factor: float, fz_max_factor: float
+                        ) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:
     block = np.array(
         [
             [0.0, 0.0, 1.0],
@@ -84,9 +99,23 @@ def stance_constraints(
     )
     a_mat = sp.kron(sp.identity(num_forces, format="csc"), sp.csc_matrix(block), format="csc")
     a_mat.sort_indices()
-    block_l = np.array([params.fz_min_factor, 0.0, 0.0, 0.0, 0.0])
-    block_u = np.array([params.fz_max_factor, _INF, _INF, _INF, _INF])
+    block_l = np.array([fz_min_factor, 0.0, 0.0, 0.0, 0.0])
+    block_u = np.array([fz_max_factor, _INF, _INF, _INF, _INF])
     return a_mat, np.tile(block_l, num_forces), np.tile(block_u, num_forces)
+
+
+@functools.lru_cache(maxsize=256)
+def _dense_layout(num_forces: int, mu: float, fz_min_factor: float, fz_max_factor: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """DAQP's dense A, and the flat positions in the dense H of P's upper-triangle values and
+    of their mirror (read-only: shared by all the solvers of one size)."""
+    a_mat, _, _ = _stance_constraints(num_forces, mu, fz_min_factor, fz_max_factor)
+    n = 3 * num_forces
+    rows, cols = np.tril_indices(n)
+    layout = (np.ascontiguousarray(a_mat.toarray()), rows * n + cols, cols * n + rows)
+    for array in layout:
+        array.setflags(write=False)
+    return layout
 
 
 def make_stance_qp(num_forces: int, params: QPParams) -> StanceQP:
@@ -143,14 +172,13 @@ class DaqpStanceQP:
     def __init__(self, num_forces: int, params: QPParams) -> None:
         n = 3 * num_forces
         self.num_forces = num_forces
-        a_mat, lower, upper = stance_constraints(num_forces, params)
-        self._a_dense = np.ascontiguousarray(a_mat.toarray())
-        self._lower = lower
-        self._upper = upper
-        # Flat positions in the dense H of the upper-triangle values (and their mirror).
-        rows, cols = np.tril_indices(n)
-        self._tril_flat = rows * n + cols
-        self._triu_flat = cols * n + rows
+        key = _bounds_key(params)
+        _, lower, upper = _stance_constraints(num_forces, *key)
+        a_dense, self._tril_flat, self._triu_flat = _dense_layout(num_forces, *key)
+        # DAQP takes writable buffers only: this solver's own copies.
+        self._a_dense = a_dense.copy()
+        self._lower = lower.copy()
+        self._upper = upper.copy()
         self._h = np.zeros((n, n))
         self._h_flat = self._h.reshape(-1)  # a view: writing it fills H
         self._sense = np.zeros(ROWS_PER_FORCE * num_forces, dtype=np.intc)
