@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import numba
 import numpy as np
 
 from piars.envs.physics.world import PhysicsWorld
@@ -52,20 +53,49 @@ class _BoxIndex:
         if self.cx.size == 0:
             return -math.inf
         if dx_world is None:
-            lo = int(np.searchsorted(self.cx, x - self.reach, side="left"))
-            hi = int(np.searchsorted(self.cx, x + self.reach, side="right"))
-            sl = slice(lo, hi)
-            if lo >= hi:
-                return -math.inf
-            ex, ey, top = x - self.cx[sl], y - self.cy[sl], self.top[sl]
-        else:
-            sl = slice(None)
-            ex, ey = x - self.cx - dx_world, y - self.cy - dy_world
-            top = self.top + dz_world
-        lx = self.cos[sl] * ex + self.sin[sl] * ey
-        ly = -self.sin[sl] * ex + self.cos[sl] * ey
-        inside = (np.abs(lx) <= self.hx[sl]) & (np.abs(ly) <= self.hy[sl])
+            return _static_height(float(x), float(y), self.reach, self.cx, self.cy, self.cos,
+                                  self.sin, self.hx, self.hy, self.top)
+        ex, ey = x - self.cx - dx_world, y - self.cy - dy_world
+        top = self.top + dz_world
+        lx = self.cos * ex + self.sin * ey
+        ly = -self.sin * ex + self.cos * ey
+        inside = (np.abs(lx) <= self.hx) & (np.abs(ly) <= self.hy)
         return float(np.max(top[inside])) if inside.any() else -math.inf
+
+
+@numba.njit(cache=True, nogil=True)
+def _static_height(x: float, y: float, reach: float, cx: np.ndarray, cy: np.ndarray,
+                   cos: np.ndarray, sin: np.ndarray, hx: np.ndarray, hy: np.ndarray,
+                   top: np.ndarray) -> float:
+    """Highest top under (x, y) of the boxes (sorted by centre x) whose centre lies within
+    ``reach`` of x: bisection to that slice, then each box's test in its own frame (the float
+    operations of the numpy expressions this replaced, in their order)."""
+    lo, hi = 0, cx.shape[0]
+    key = x - reach
+    while lo < hi:  # first index with cx >= x - reach
+        mid = (lo + hi) // 2
+        if cx[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    first = lo
+    lo, hi = first, cx.shape[0]
+    key = x + reach
+    while lo < hi:  # first index with cx > x + reach
+        mid = (lo + hi) // 2
+        if key < cx[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    best = -math.inf
+    for i in range(first, lo):
+        ex = x - cx[i]
+        ey = y - cy[i]
+        lx = cos[i] * ex + sin[i] * ey
+        ly = -sin[i] * ex + cos[i] * ey
+        if abs(lx) <= hx[i] and abs(ly) <= hy[i] and top[i] > best:
+            best = top[i]
+    return best
 
 
 class BoxTerrainScene:
