@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import daqp
+import numba
 import numpy as np
 import osqp
 import scipy.sparse as sp
@@ -191,12 +192,10 @@ class DaqpStanceQP:
                           iter_limit=self._iter_limit)
 
     def solve(self, px: np.ndarray, q: np.ndarray, z_ws: np.ndarray, y_ws: np.ndarray) -> QPResult:
-        self._h_flat[self._triu_flat] = px
-        self._h_flat[self._tril_flat] = px
         sense = self._sense
-        sense[:] = 0
-        sense[y_ws > _DAQP_DUAL_ACTIVE] = _DAQP_ACTIVE
-        sense[y_ws < -_DAQP_DUAL_ACTIVE] = _DAQP_ACTIVE | _DAQP_LOWER
+        _fill_h_and_sense(np.ascontiguousarray(px, dtype=np.float64), self._tril_flat,
+                          self._triu_flat, self._h_flat,
+                          np.ascontiguousarray(y_ws, dtype=np.float64), sense)
         q = np.ascontiguousarray(q)
         x, _, flag, info = self._daqp(q)
         if flag < 0 and sense.any():
@@ -206,3 +205,22 @@ class DaqpStanceQP:
         ok = flag == 1
         status = "solved" if ok else f"daqp exit flag {flag}"
         return QPResult(np.array(x), np.array(info["lam"]), ok, status, int(info["iterations"]))
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_h_and_sense(px: np.ndarray, tril_flat: np.ndarray, triu_flat: np.ndarray,
+                      h_flat: np.ndarray, y_ws: np.ndarray, sense: np.ndarray) -> None:
+    """The dense H from P's upper-triangle values (both triangles), and DAQP's warm-start
+    active set from the signs of the previous duals (one compiled pass for two fancy-index
+    writes and three masked ones)."""
+    for k in range(px.shape[0]):
+        h_flat[triu_flat[k]] = px[k]
+        h_flat[tril_flat[k]] = px[k]
+    for k in range(sense.shape[0]):
+        y = y_ws[k]
+        if y > _DAQP_DUAL_ACTIVE:
+            sense[k] = _DAQP_ACTIVE
+        elif y < -_DAQP_DUAL_ACTIVE:
+            sense[k] = _DAQP_ACTIVE | _DAQP_LOWER
+        else:
+            sense[k] = 0
