@@ -172,6 +172,16 @@ def planar_depth(eye, u_columns, v_rows, right, up, forward, geom_type, geom_pos
         centre[kept, 3] = r
         keep[kept] = g
         kept += 1
+    # Per pixel, the squared length of its ray and that length (the same for every geom).
+    ww_px = np.empty(width * height)
+    length_px = np.empty(width * height)
+    for row in range(height):
+        v = v_rows[row]
+        for col in range(width):
+            u = u_columns[col]
+            ww = u * u + v * v + 1.0
+            ww_px[row * width + col] = ww
+            length_px[row * width + col] = math.sqrt(ww)
     for i in range(width * height):
         out[i] = far_m
     for k in range(kept):
@@ -195,7 +205,7 @@ def planar_depth(eye, u_columns, v_rows, right, up, forward, geom_type, geom_pos
                 u = u_columns[col]
                 i = row * width + col
                 best = out[i]
-                ww = u * u + v * v + 1.0
+                ww = ww_px[i]
                 if kind != PLANE:
                     # Bounding sphere: skip the geom unless the ray passes within its radius,
                     # and could hit it before the best hit so far.
@@ -203,7 +213,7 @@ def planar_depth(eye, u_columns, v_rows, right, up, forward, geom_type, geom_pos
                     miss2 = cu * cu + cv * cv + cf * cf - proj * proj / ww
                     if miss2 > r * r:
                         continue
-                    if proj / ww - r / math.sqrt(ww) > best:
+                    if proj / ww - r / length_px[i] > best:
                         continue
                 ox, oy, oz = lk[0], lk[1], lk[2]
                 dx = u * lk[3] + v * lk[6] + lk[9]
