@@ -10,10 +10,12 @@ scene update, camera rendering (``PhysicsWorld.depth_image``), the depth pipelin
 in-painting + down-sampling) and the rest (observation, task, bookkeeping). Resets are timed
 apart. The policy is action 0; an episode that ends is reset and the clock stops during the
 reset. The engines run in alternating rounds of the same length, so that a change in the
-machine's load hits both alike.
+machine's load hits both alike. The ROUNDS line gives each round's own figure: on a shared VM
+the same code runs 30-40 % faster or slower from one stretch of seconds to the next.
 
 Lines for scripts:
     RESULT task=<id> engine=<name> policy_steps_per_s=<x> sim_s_per_wall_s=<x> sim_s_per_cpu_s=<x>
+    ROUNDS task=<id> engine=<name> sim_s_per_wall_s=<per round, comma-separated> median=<x> max=<x>
     RATIO task=<id> mujoco_over_pybullet=<x> cpu_ratio=<x>
 Goals (issue 15): ratio >= 3 on every task; >= 10 simulated s per wall s per core on uneven
 stepping stones with MuJoCo.
@@ -90,9 +92,11 @@ class TimedEnv:
         self.timers.totals = saved  # reset work is reported apart
         self._instrument()  # the controller is new after every reset
 
-    def run(self, steps: int) -> None:
+    def run(self, steps: int) -> float:
+        """Steps on; returns this round's simulated seconds per wall second."""
         action = np.zeros(20)
         env = self.env
+        sim0, wall0 = self.sim_s, self.step_s
         for _ in range(steps):
             t0, c0 = time.perf_counter(), time.process_time()
             _, _, terminated, truncated, _ = env.step(action)
@@ -102,6 +106,7 @@ class TimedEnv:
             self.steps += 1
             if terminated or truncated:
                 self._reset()
+        return (self.sim_s - sim0) / (self.step_s - wall0)
 
     def result(self) -> dict:
         split = {k: v / self.step_s for k, v in self.timers.totals.items()}
@@ -125,9 +130,10 @@ def main() -> None:
     for name in args.tasks:
         timed = {engine: TimedEnv(TASKS[name], engine, args.seed) for engine in args.engines}
         per_round = max(1, args.steps // args.rounds)
+        rounds: dict[str, list[float]] = {engine: [] for engine in args.engines}
         for _ in range(args.rounds):
             for engine in args.engines:
-                timed[engine].run(per_round)
+                rounds[engine].append(timed[engine].run(per_round))
         results = {}
         for engine in args.engines:
             r = results[engine] = timed[engine].result()
@@ -140,6 +146,11 @@ def main() -> None:
             print(f"RESULT task={name} engine={engine} policy_steps_per_s={r['steps_per_s']:.2f} "
                   f"sim_s_per_wall_s={r['sim_per_wall']:.3f} "
                   f"sim_s_per_cpu_s={r['sim_per_cpu']:.3f}", flush=True)
+        for engine in args.engines:
+            per = np.array(rounds[engine])
+            print(f"ROUNDS task={name} engine={engine} sim_s_per_wall_s="
+                  f"{','.join(f'{x:.2f}' for x in per)} median={np.median(per):.3f} "
+                  f"max={per.max():.3f}", flush=True)
         if {"mujoco", "pybullet"} <= set(results):
             m, p = results["mujoco"], results["pybullet"]
             print(f"RATIO task={name} mujoco_over_pybullet="
