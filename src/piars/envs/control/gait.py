@@ -136,9 +136,6 @@ class GaitScheduler:
                        self._early_latched, self.normalized_phase, self.leg_states, plan)
         return plan
 
-    def _now_offsets(self) -> np.ndarray:
-        return (self.time_s + _TIME_EPS_S) + self._offsets_s[None, :]
-
     def phase_observation(self) -> np.ndarray:
         """(4,) in [-1, 1): the stance phase, or the swing phase minus 1 (scheduled state)."""
         return np.where(
