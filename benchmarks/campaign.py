@@ -247,6 +247,11 @@ def curves_report(root: Path, task: str) -> str:
     return "\n".join(out) + "\n"
 
 
+def _terminations(counts: dict[str, int]) -> str:
+    """"reason n, ..." from the most frequent down (ties in the order the evaluation met them)."""
+    return ", ".join(f"{reason} {n}" for reason, n in sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
 def markdown_report(data: dict) -> str:
     """The campaign's results (the --json file) as Markdown, per task: every run's final policy
     on the final courses, the oracle's and action 0's figures there, and PI-ARS minus ARS seed
@@ -260,13 +265,14 @@ def markdown_report(data: dict) -> str:
                 f"{first['step_size']}, noise {first['noise_std']}; final policies on "
                 f"{data['settings'][task]['final_episodes']} courses never trained on", "",
                 "| algo | seed | training episodes | final distance, m | final success rate "
-                "| core-hours |", "|---|---|---|---|---|---|"]
+                "| core-hours | final terminations |", "|---|---|---|---|---|---|---|"]
         out += [f"| {r['algo']} | {r['seed']} | {r['episodes']} | {r['final_distance_m']:.3f} "
-                f"| {r['final_success_rate']:.2f} | {r['core_hours']:.2f} |" for r in runs]
+                f"| {r['final_success_rate']:.2f} | {r['core_hours']:.2f} | "
+                f"{_terminations(r.get('final_termination_counts', {}))} |" for r in runs]
         for name, ref in data.get("references", {}).get(task, {}).items():
             final = ref["final"]
             out.append(f"| {name} | | | {final['distance_mean_m']:.3f} | "
-                       f"{final['success_rate']:.2f} | |")
+                       f"{final['success_rate']:.2f} | | |")
         by = {(r["algo"], r["seed"]): r for r in runs}
         for paired in (p for p in data.get("paired", []) if p["task"] == task):
             per_seed = ", ".join(
@@ -365,6 +371,7 @@ def main(argv: list[str] | None = None) -> int:
                      "final_distance_m": final["distance_mean_m"],
                      "final_success_rate": final["success_rate"],
                      "final_return": final["return_mean"],
+                     "final_termination_counts": final.get("termination_counts", {}),
                      "core_hours": round(core_hours(run_dir), 3), "run_dir": run_dir.name})
     paired = []
     by = {(r["algo"], r["seed"]): r for r in runs}

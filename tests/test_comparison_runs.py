@@ -52,7 +52,8 @@ def test_campaign_report_tables_every_run_the_references_and_the_paired_differen
     def run(algo, seed, distance, success):
         return {"task": "T", "algo": algo, "seed": seed, "episodes": 5000, "directions": 16,
                 "top": 8, "step_size": 0.02, "noise_std": 0.02, "final_distance_m": distance,
-                "final_success_rate": success, "core_hours": 2.5}
+                "final_success_rate": success, "core_hours": 2.5,
+                "final_termination_counts": {"roll": 10, "body_contact": 30, "fell": 10}}
 
     data = {"runs": [run("ars_e2e", 0, 1.0, 0.0), run("piars", 0, 1.5, 0.1),
                      run("ars_e2e", 1, 2.0, 0.0), run("piars", 1, 2.1, 0.0)],
@@ -65,8 +66,10 @@ def test_campaign_report_tables_every_run_the_references_and_the_paired_differen
     assert lines[0].startswith("**T**: 16 directions, top 8, step size 0.02, noise 0.02; "
                                "final policies on 50 courses")
     rows = [line for line in lines if line.startswith("| ") and "---" not in line][1:]
-    assert rows[:2] == ["| piars | 0 | 5000 | 1.500 | 0.10 | 2.50 |",
-                        "| piars | 1 | 5000 | 2.100 | 0.00 | 2.50 |"]  # PI-ARS first
-    assert rows[4] == "| oracle | | | 9.600 | 1.00 | |"
+    # PI-ARS first; terminations from the most frequent, ties in the evaluation's order
+    ends = " | body_contact 30, roll 10, fell 10 |"
+    assert rows[:2] == ["| piars | 0 | 5000 | 1.500 | 0.10 | 2.50" + ends,
+                        "| piars | 1 | 5000 | 2.100 | 0.00 | 2.50" + ends]
+    assert rows[4] == "| oracle | | | 9.600 | 1.00 | | |"
     assert ("PI-ARS minus ARS over seeds [0, 1]: distance +0.300 +- 0.200 m (s.e.; per seed "
             "+0.500, +0.100), success rate +0.050 +- 0.050.") in lines
