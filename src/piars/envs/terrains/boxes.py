@@ -53,48 +53,62 @@ class _BoxIndex:
         if self.cx.size == 0:
             return -math.inf
         if dx_world is None:
-            return _static_height(float(x), float(y), self.reach, self.cx, self.cy, self.cos,
-                                  self.sin, self.hx, self.hy, self.top)
-        ex, ey = x - self.cx - dx_world, y - self.cy - dy_world
-        top = self.top + dz_world
-        lx = self.cos * ex + self.sin * ey
-        ly = -self.sin * ex + self.cos * ey
-        inside = (np.abs(lx) <= self.hx) & (np.abs(ly) <= self.hy)
-        return float(np.max(top[inside])) if inside.any() else -math.inf
+            return _highest_top(float(x), float(y), self.reach, self.cx, self.cy, self.cos,
+                                self.sin, self.hx, self.hy, self.top, False, _NO_OFFSETS,
+                                _NO_OFFSETS, _NO_OFFSETS)
+        return _highest_top(float(x), float(y), self.reach, self.cx, self.cy, self.cos, self.sin,
+                            self.hx, self.hy, self.top, True,
+                            np.ascontiguousarray(dx_world, dtype=np.float64),
+                            np.ascontiguousarray(dy_world, dtype=np.float64),
+                            np.ascontiguousarray(dz_world, dtype=np.float64))
+
+
+_NO_OFFSETS = np.zeros(0)
 
 
 @numba.njit(cache=True, nogil=True)
-def _static_height(x: float, y: float, reach: float, cx: np.ndarray, cy: np.ndarray,
-                   cos: np.ndarray, sin: np.ndarray, hx: np.ndarray, hy: np.ndarray,
-                   top: np.ndarray) -> float:
-    """Highest top under (x, y) of the boxes (sorted by centre x) whose centre lies within
-    ``reach`` of x: bisection to that slice, then each box's test in its own frame (the float
-    operations of the numpy expressions this replaced, in their order)."""
-    lo, hi = 0, cx.shape[0]
-    key = x - reach
-    while lo < hi:  # first index with cx >= x - reach
-        mid = (lo + hi) // 2
-        if cx[mid] < key:
-            lo = mid + 1
-        else:
-            hi = mid
-    first = lo
-    lo, hi = first, cx.shape[0]
-    key = x + reach
-    while lo < hi:  # first index with cx > x + reach
-        mid = (lo + hi) // 2
-        if key < cx[mid]:
-            hi = mid
-        else:
-            lo = mid + 1
+def _highest_top(x: float, y: float, reach: float, cx: np.ndarray, cy: np.ndarray,
+                 cos: np.ndarray, sin: np.ndarray, hx: np.ndarray, hy: np.ndarray,
+                 top: np.ndarray, moved: bool, dx: np.ndarray, dy: np.ndarray,
+                 dz: np.ndarray) -> float:
+    """Highest top under (x, y), -inf if none: each box's test in its own frame (the float
+    operations of the numpy expressions this replaced, in their order). Unmoved boxes, sorted
+    by centre x, are searched only where their centre lies within ``reach`` of x (bisection);
+    ``moved`` boxes, offset by (dx, dy, dz) each, are all tested."""
+    first, end = 0, cx.shape[0]
+    if not moved:
+        lo, hi = 0, cx.shape[0]
+        key = x - reach
+        while lo < hi:  # first index with cx >= x - reach
+            mid = (lo + hi) // 2
+            if cx[mid] < key:
+                lo = mid + 1
+            else:
+                hi = mid
+        first = lo
+        lo, hi = first, cx.shape[0]
+        key = x + reach
+        while lo < hi:  # first index with cx > x + reach
+            mid = (lo + hi) // 2
+            if key < cx[mid]:
+                hi = mid
+            else:
+                lo = mid + 1
+        end = lo
     best = -math.inf
-    for i in range(first, lo):
-        ex = x - cx[i]
-        ey = y - cy[i]
+    for i in range(first, end):
+        if moved:
+            ex = x - cx[i] - dx[i]
+            ey = y - cy[i] - dy[i]
+            top_i = top[i] + dz[i]
+        else:
+            ex = x - cx[i]
+            ey = y - cy[i]
+            top_i = top[i]
         lx = cos[i] * ex + sin[i] * ey
         ly = -sin[i] * ex + cos[i] * ey
-        if abs(lx) <= hx[i] and abs(ly) <= hy[i] and top[i] > best:
-            best = top[i]
+        if abs(lx) <= hx[i] and abs(ly) <= hy[i] and top_i > best:
+            best = top_i
     return best
 
 
