@@ -150,11 +150,18 @@ def _record_touchdowns(previous_states, states, feet_base, touchdown_positions_b
 
 
 @numba.njit(cache=True, nogil=True)
+def _clip(value, limit):
+    """Python's min(limit, max(-limit, value)), NaN included (it gives -limit)."""
+    value = value if value > -limit else -limit
+    return value if value < limit else limit
+
+
+@numba.njit(cache=True, nogil=True)
 def _raibert_velocity(desired_states, landing_xy, nominal_xy, velocity_yaw, half_swing_s, kx,
                       ky, limit_mps):
     """(False, _) with no leg scheduled in swing, else (True, a new (2,) desired CoM velocity):
     the mean commanded foothold offset of the swing legs, inverted through Raibert's rule and
-    clipped to +-limit (Python's min/max, a NaN gives -limit)."""
+    clipped to +-limit (`_clip`)."""
     n = 0
     mean_x = 0.0
     mean_y = 0.0
@@ -170,9 +177,7 @@ def _raibert_velocity(desired_states, landing_xy, nominal_xy, velocity_yaw, half
     mean_y /= n
     for axis, mean, gain in ((0, mean_x, kx), (1, mean_y, ky)):
         v = velocity_yaw[axis]
-        value = v + (mean - half_swing_s * v) / gain
-        value = value if value > -limit_mps else -limit_mps  # max(-limit, value)
-        velocity_xy[axis] = value if value < limit_mps else limit_mps  # min(limit, value)
+        velocity_xy[axis] = _clip(v + (mean - half_swing_s * v) / gain, limit_mps)
     return True, velocity_xy
 
 
@@ -197,13 +202,6 @@ def _integrate_corrections(cmd, rpy_rad, dt_s, heading_ref_rad, max_heading_erro
         attitude_correction_rad[axis] = _clip(value, max_attitude_correction_rad)
     height_correction_m += height_gain_per_s * dt_s * (cmd[16] - com_height_m)
     return heading_ref_rad, yaw_rate_radps, _clip(height_correction_m, max_height_correction_m)
-
-
-@numba.njit(cache=True, nogil=True)
-def _clip(value, limit):
-    """Python's min(limit, max(-limit, value)), NaN included (it gives -limit)."""
-    value = value if value > -limit else -limit
-    return value if value < limit else limit
 
 
 def decode_action(action: np.ndarray) -> np.ndarray:

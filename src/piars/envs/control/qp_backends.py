@@ -102,7 +102,10 @@ def _stance_constraints(num_forces: int, mu: float, fz_min_factor: float, fz_max
     a_mat.sort_indices()
     block_l = np.array([fz_min_factor, 0.0, 0.0, 0.0, 0.0])
     block_u = np.array([fz_max_factor, _INF, _INF, _INF, _INF])
-    return a_mat, np.tile(block_l, num_forces), np.tile(block_u, num_forces)
+    arrays = (a_mat, np.tile(block_l, num_forces), np.tile(block_u, num_forces))
+    for array in (a_mat.data, a_mat.indices, a_mat.indptr, *arrays[1:]):
+        array.setflags(write=False)  # shared by every solver: they take copies
+    return arrays
 
 
 @functools.lru_cache(maxsize=256)
