@@ -82,7 +82,7 @@ def test_front_camera_axis_depth_rows_and_columns(worlds):
 def test_yawing_the_base_turns_the_view(worlds):
     camera = DepthCamera(replace(d435_front_config(), noise=NO_NOISE))
     plane = camera.render_depth_m(worlds(), [0, 0, 0.45], LEVEL)
-    world = worlds(([1.0, 0.0, 0.2], [0.2, 0.2, 0.2]))
+    world = worlds(([0.55, 0.0, 0.1], [0.1, 0.2, 0.1]))  # in view 0.23-0.76 m ahead
     facing = camera.render_depth_m(world, [0, 0, 0.45], LEVEL)
     away = camera.render_depth_m(world, [0, 0, 0.45], YAWED_AROUND)
     assert (facing < plane - 0.1).sum() > 50
@@ -183,3 +183,32 @@ def test_mujoco_ray_casting_matches_mj_multiray_with_the_robot_in_view(task):
         assert (legs < terrain_only - 0.05).sum() > 20  # the belly camera sees the legs
     finally:
         env.close()
+
+
+def test_each_course_version_fixes_its_camera_layout_and_nothing_else():
+    import gymnasium as gym
+
+    import piars  # noqa: F401
+    from piars.envs import registered_camera_layout
+    from piars.envs.sensors.cameras import CAMERA_LAYOUTS
+
+    old = gym.make("piars/UnevenSteppingStones-v0", randomize_dynamics=False).unwrapped
+    new = gym.make("piars/UnevenSteppingStones-v1", randomize_dynamics=False).unwrapped
+    try:
+        assert (old.camera_layout, new.camera_layout) == ("front45", "front70")
+        assert registered_camera_layout("piars/UnevenSteppingStones-v0") == "front45"
+        assert registered_camera_layout("piars/IndoorNavigation-v0") is None
+        pitches = [math.degrees(env.cameras[0].config.pitch_down_rad) for env in (old, new)]
+        assert np.allclose(pitches, [45.0, 70.0])
+        assert new.cameras[0].config.sees_robot and not old.cameras[0].config.sees_robot
+        assert old.cameras[1].config == new.cameras[1].config  # the belly camera is the same
+        assert old.observation_space == new.observation_space
+        old.reset(seed=5)
+        new.reset(seed=5)
+        assert old.scene.layout == new.scene.layout  # the same course for the same seed
+        assert set(CAMERA_LAYOUTS) == {"front45", "front70"}
+    finally:
+        old.close()
+        new.close()
+    with pytest.raises(ConfigError, match="camera_layout: must be one of"):
+        gym.make("piars/UnevenSteppingStones-v1", camera_layout="front60")

@@ -26,7 +26,7 @@ from piars.experiment.render import LEG_COLORS_RGB, compose_frame, render_run
 from piars.experiment.runner import Runner
 from piars.runtime.rollout import RolloutSpec
 
-ENV_ID = "piars/EasySteppingStones-v0"
+ENV_ID = "piars/EasySteppingStones-v1"
 
 
 @pytest.fixture(scope="module")
@@ -71,13 +71,13 @@ def test_eval_writes_json_and_matches_the_training_rollouts(trained_run):
 
 def test_eval_cli_on_another_task(trained_run, capsys):
     run_dir, _ = trained_run
-    code = main(["eval", str(run_dir), "--task", "piars/FourStoneCourse-v0", "--episodes", "1",
+    code = main(["eval", str(run_dir), "--task", "piars/FourStoneCourse-v1", "--episodes", "1",
                  "--time-limit-s", "0.2", "--seed", "3"])
     assert code == 0
     out = capsys.readouterr().out
     assert "success rate" in out and "time_limit" in out
-    data = json.loads((run_dir / "eval-piars_FourStoneCourse-v0.json").read_text())
-    assert data["task"] == "piars/FourStoneCourse-v0"
+    data = json.loads((run_dir / "eval-piars_FourStoneCourse-v1.json").read_text())
+    assert data["task"] == "piars/FourStoneCourse-v1"
     assert data["termination_counts"] == {"time_limit": 1}
     assert data["results"][0]["steps"] == 4
 
@@ -85,7 +85,9 @@ def test_eval_cli_on_another_task(trained_run, capsys):
 @pytest.mark.parametrize("args, message", [
     (["--episodes", "0"], "--episodes"),
     (["--task", "piars/Nope-v0"], "env.id"),
-    (["--task", "piars/MovingPlatforms-v0"], "observation"),  # 3-frame stacks: incompatible
+    (["--task", "piars/MovingPlatforms-v1"], "observation"),  # 3-frame stacks: incompatible
+    # Same shapes, other camera layout: the policy would read the images wrongly.
+    (["--task", "piars/FourStoneCourse-v0"], "cameras are laid out as 'front45'"),
     (["--time-limit-s", "-1"], "--time-limit-s"),
 ])
 def test_eval_cli_errors(trained_run, capsys, args, message):

@@ -17,9 +17,9 @@ from piars.errors import ConfigError
 
 # A four-stone course the oracle crosses without dynamics randomisation (it fails some).
 FOUR_STONE_ORACLE_SEED = 0
-TASK_IDS = ["piars/UnevenSteppingStones-v0", "piars/EasySteppingStones-v0",
-            "piars/FourStoneCourse-v0", "piars/QuincuncialPiles-v0",
-            "piars/MovingPlatforms-v0", "piars/IndoorNavigation-v0"]
+# Every registered camera task, both versions of the camera layout.
+TASK_IDS = sorted(env_id for env_id in gym.registry
+                  if env_id.startswith("piars/") and env_id != "piars/FlatGround-v0")
 
 
 @pytest.mark.parametrize("engine", ENGINES)
@@ -55,9 +55,9 @@ def test_every_reset_draws_a_new_terrain_and_seeds_reproduce_it():
 
 
 @pytest.mark.parametrize("engine", ENGINES)
-@pytest.mark.parametrize("env_id", ["piars/UnevenSteppingStones-v0",
-                                    "piars/MovingPlatforms-v0", "piars/IndoorNavigation-v0",
-                                    "piars/QuincuncialPiles-v0"])
+@pytest.mark.parametrize("env_id", ["piars/UnevenSteppingStones-v1",
+                                    "piars/MovingPlatforms-v1", "piars/IndoorNavigation-v0",
+                                    "piars/QuincuncialPiles-v1"])
 def test_random_and_extreme_actions_end_with_a_reason(env_id, engine):
     env = gym.make(env_id, time_limit_s=1.0, engine=engine).unwrapped
     rng = np.random.default_rng(0)

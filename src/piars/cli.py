@@ -89,7 +89,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
 def register_demo(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "demo", help="PI-ARS on uneven stepping stones for a few minutes, written to runs/demo/",
-        description="Train PI-ARS on piars/UnevenSteppingStones-v0 for about 7 minutes (preset "
+        description="Train PI-ARS on piars/UnevenSteppingStones-v1 for about 7 minutes (preset "
                     "piars_demo), then film the final policy; the run folder is runs/demo/ (an "
                     "older one is renamed, not deleted).")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="dotted config overrides")

@@ -25,6 +25,7 @@ from piars.envs.locomotion_env import (
     LocomotionEnv,
 )
 from piars.envs.paper_tasks import CourseTask, NavigationTask
+from piars.envs.sensors.cameras import CAMERA_LAYOUTS
 from piars.envs.task_interface import ForwardTask
 
 # (first index, last index, name, unit and frame): the order in which LocomotionEnv fills it
@@ -103,8 +104,10 @@ def _task_table(env_id: str) -> list[str]:
     env = gym.make(env_id, disable_env_checker=True).unwrapped
     try:
         reward, success = _reward_and_success(env)
+        layout = env.camera_layout
         lines = [f"### `{env_id}`", "",
-                 f"Episode: {env.config.time_limit_s:g} s = `max_episode_steps` "
+                 (f"Camera layout `{layout}`. " if layout else "")
+                 + f"Episode: {env.config.time_limit_s:g} s = `max_episode_steps` "
                  f"{spec.max_episode_steps} steps of {env.config.policy_dt_s:g} s. "
                  f"Reward: {reward}. Success: {success}.", "",
                  "| observation key | shape | dtype | bounds | unit, meaning |",
@@ -141,7 +144,7 @@ def markdown() -> str:
         "import gymnasium as gym",
         "import piars  # registers the piars/ ids",
         "",
-        'env = gym.make("piars/UnevenSteppingStones-v0")',
+        'env = gym.make("piars/UnevenSteppingStones-v1")',
         "obs, info = env.reset(seed=0)",
         "obs, reward, terminated, truncated, info = env.step(env.action_space.sample())",
         "```",
@@ -154,6 +157,21 @@ def markdown() -> str:
         "docs/ROBOT_AND_CONTROLLER.md),",
         "`config` (a `piars.envs.locomotion_env.LocomotionEnvConfig`); the camera tasks also take",
         "`cameras` (False: proprio only) and `terrain` (the course's config dataclass).",
+        "",
+        "## Versions: the camera layout",
+        "",
+        "A version is an observation. The course tasks come in two versions that differ only in",
+        "where the front camera looks (`env.unwrapped.camera_layout`; footprints at the nominal",
+        "height in docs/TASKS.md, from `python benchmarks/camera_footprint.py`):",
+        "",
+        "| version | layout | what the cameras see |",
+        "|---|---|---|",
+        *[f"| `-{version}` | `{name}` | {CAMERA_LAYOUTS[name].description} |"
+          for version, name in registry.CAMERA_LAYOUT_OF_VERSION.items()],
+        "",
+        "Use `-v1`. `-v0` stays for the policies and results made on it (the first learning",
+        "campaign, the shipped `uneven_stepping_stones` policy); Gymnasium warns when it is made,",
+        "and `piars eval`/`render` refuse to run a policy on a task of the other layout.",
         "",
         "## Actions",
         "",

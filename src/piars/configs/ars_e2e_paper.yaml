@@ -9,7 +9,7 @@ description: "End-to-end ARS on uneven stepping stones with the paper's settings
 algo: ars_e2e
 seed: 0
 env:
-  id: piars/UnevenSteppingStones-v0
+  id: piars/UnevenSteppingStones-v1
   kwargs: {engine: mujoco}  # engine: pybullet for the paper's engine
   max_episode_steps: 800
 policy:

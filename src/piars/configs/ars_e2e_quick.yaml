@@ -5,7 +5,7 @@ description: "End-to-end ARS (no PI) on uneven stepping stones, the PI-ARS quick
 algo: ars_e2e
 seed: 0
 env:
-  id: piars/UnevenSteppingStones-v0
+  id: piars/UnevenSteppingStones-v1
   kwargs: {engine: mujoco}  # engine: pybullet for the paper's engine
   max_episode_steps: 200
 policy:

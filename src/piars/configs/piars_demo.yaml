@@ -5,7 +5,7 @@ description: "What piars demo / make demo trains: PI-ARS on uneven stepping ston
 algo: piars
 seed: 0
 env:
-  id: piars/UnevenSteppingStones-v0
+  id: piars/UnevenSteppingStones-v1
   kwargs: {engine: mujoco}  # engine: pybullet for the paper's engine
   max_episode_steps: 200
 policy:

@@ -8,7 +8,7 @@ description: "PI-ARS on uneven stepping stones with the paper's settings (1024 d
 algo: piars
 seed: 0
 env:
-  id: piars/UnevenSteppingStones-v0
+  id: piars/UnevenSteppingStones-v1
   kwargs: {engine: mujoco}  # engine: pybullet for the paper's engine
   max_episode_steps: 800
 policy:

@@ -5,7 +5,7 @@ description: "PI-ARS on uneven stepping stones at one 2-core machine's scale (8 
 algo: piars
 seed: 0
 env:
-  id: piars/UnevenSteppingStones-v0
+  id: piars/UnevenSteppingStones-v1
   kwargs: {engine: mujoco}  # engine: pybullet for the paper's engine
   max_episode_steps: 200
 policy:

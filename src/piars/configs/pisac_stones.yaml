@@ -5,7 +5,7 @@ description: "PI-SAC (SAC + the PI losses) on uneven stepping stones, 3,000 s (d
 algo: pisac
 seed: 0
 env:
-  id: piars/UnevenSteppingStones-v0
+  id: piars/UnevenSteppingStones-v1
   max_episode_steps: 800
 policy:
   name: visual

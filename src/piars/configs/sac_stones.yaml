@@ -7,7 +7,7 @@ description: "SAC with the paper's network on uneven stepping stones, 3,000 s (d
 algo: sac
 seed: 0
 env:
-  id: piars/UnevenSteppingStones-v0
+  id: piars/UnevenSteppingStones-v1
   max_episode_steps: 800
 policy:
   name: visual

@@ -24,16 +24,40 @@ POLICY_DT_S = 0.05  # LocomotionEnvConfig.policy_dt_s: one env step, 20 Hz
 
 # id -> (entry point, the factory's default time_limit_s, kwargs). Every factory also takes
 # engine="mujoco" | "pybullet" (piars.envs.physics).
+#
+# A version is an observation: the camera layout is part of it (Gymnasium's convention, a
+# changed observation is a new version). -v1 pitches the front camera so that the cameras see
+# where the feet land; -v0 keeps the first layout (front camera at 45 deg), on which the first
+# learning campaign and the policy shipped from it were made. Tasks without cameras (flat
+# ground) or whose cameras did not change (indoor navigation) have no -v1.
 _PAPER = "piars.envs.paper_tasks"
+_COURSE_TASKS: dict[str, tuple[str, float]] = {
+    "UnevenSteppingStones": ("make_uneven_stepping_stones", 40.0),
+    "EasySteppingStones": ("make_easy_stepping_stones", 40.0),
+    "FourStoneCourse": ("make_four_stone_course", 15.0),
+    "QuincuncialPiles": ("make_quincuncial_piles", 25.0),
+    "MovingPlatforms": ("make_moving_platforms", 40.0),
+}
+CAMERA_LAYOUT_OF_VERSION = {"v0": "front45", "v1": "front70"}
 _ENVIRONMENTS: dict[str, tuple[str, float, dict]] = {
     "piars/FlatGround-v0": ("piars.envs.flat_ground:make_flat_ground", 20.0, {}),
-    "piars/UnevenSteppingStones-v0": (f"{_PAPER}:make_uneven_stepping_stones", 40.0, {}),
-    "piars/EasySteppingStones-v0": (f"{_PAPER}:make_easy_stepping_stones", 40.0, {}),
-    "piars/FourStoneCourse-v0": (f"{_PAPER}:make_four_stone_course", 15.0, {}),
-    "piars/QuincuncialPiles-v0": (f"{_PAPER}:make_quincuncial_piles", 25.0, {}),
-    "piars/MovingPlatforms-v0": (f"{_PAPER}:make_moving_platforms", 40.0, {}),
+    **{f"piars/{name}-{version}": (f"{_PAPER}:{factory}", time_limit_s,
+                                   {"camera_layout": layout})
+       for version, layout in CAMERA_LAYOUT_OF_VERSION.items()
+       for name, (factory, time_limit_s) in _COURSE_TASKS.items()},
     "piars/IndoorNavigation-v0": (f"{_PAPER}:make_indoor_navigation", 60.0, {}),
 }
+
+
+def registered_camera_layout(env_id: str, kwargs: dict | None = None) -> str | None:
+    """The camera layout an id's environments have (``kwargs`` may override it), or None for
+    an id that is not a piars task with the locomotion cameras."""
+    if env_id not in gym.registry:
+        return None
+    spec_kwargs = gym.spec(env_id).kwargs or {}
+    if "camera_layout" not in spec_kwargs:
+        return None
+    return (kwargs or {}).get("camera_layout", spec_kwargs["camera_layout"])
 
 
 def max_episode_steps(time_limit_s: float) -> int:

@@ -124,8 +124,11 @@ class LocomotionEnv(gymnasium.Env):
 
     def __init__(self, scene: Scene, task: Task, cameras=(), config: LocomotionEnvConfig | None
                  = None, render_mode: str | None = None, strict_actions: bool = False,
-                 engine: str = DEFAULT_ENGINE) -> None:
+                 engine: str = DEFAULT_ENGINE, camera_layout: str | None = None) -> None:
         self.engine = check_engine(engine)
+        # The name of the cameras' placement (`piars.envs.sensors.cameras.CAMERA_LAYOUTS`), or
+        # None without cameras: what a policy's observations depend on beyond their shapes.
+        self.camera_layout = camera_layout if cameras else None
         self.scene = scene
         self.task = task
         self.cameras = tuple(cameras)

@@ -15,7 +15,10 @@ the factories of the registered environments (the interface every task follows i
 
 The ``make_*`` factories build the registered environments: scene + task + the two depth cameras
 (:func:`piars.envs.sensors.cameras.default_cameras`; 3-frame stacks on moving platforms, the front
-camera pitched up for navigation).
+camera pitched up for navigation). ``camera_layout`` names the placement of the cameras on the
+locomotion tasks (`piars.envs.sensors.cameras.CAMERA_LAYOUTS`): each registered version of a task
+fixes one (``-v1``: "front70", ``-v0``: "front45"), and the env keeps its name in
+``env.camera_layout``.
 """
 
 from __future__ import annotations
@@ -30,7 +33,12 @@ from piars.envs.locomotion_env import LocomotionEnv, LocomotionEnvConfig
 from piars.envs.physics import DEFAULT_ENGINE
 from piars.envs.randomization import DynamicsRandomization
 from piars.envs.scene import Scene
-from piars.envs.sensors.cameras import DepthCamera, default_cameras
+from piars.envs.sensors.cameras import (
+    DEFAULT_CAMERA_LAYOUT,
+    DepthCamera,
+    camera_layout,
+    default_cameras,
+)
 from piars.envs.task_interface import ForwardTask, RobotState
 from piars.envs.terrains.indoor_navigation import (
     INDOOR_NAVIGATION,
@@ -175,23 +183,33 @@ def _config(time_limit_s: float, randomize_dynamics: bool,
                    else DynamicsRandomization.off())
 
 
-def _cameras(cameras: bool | tuple[DepthCamera, ...], navigation: bool = False,
+def _cameras(cameras: bool | tuple[DepthCamera, ...], layout: str, navigation: bool = False,
              frame_stack: int = 1) -> tuple[DepthCamera, ...]:
+    camera_layout(layout)  # a bad name is refused even without cameras
     if cameras is True:
-        return default_cameras(navigation=navigation, frame_stack=frame_stack)
+        return default_cameras(navigation=navigation, frame_stack=frame_stack, layout=layout)
     if cameras is False:
         return ()
     return tuple(cameras)
 
 
+def _layout_name(cameras: bool | tuple[DepthCamera, ...], layout: str) -> str | None:
+    """The env's ``camera_layout``: the layout's name for the default cameras, "custom" for
+    cameras passed in, None without cameras."""
+    if cameras is True:
+        return layout
+    return "custom" if cameras else None
+
+
 def _stones(terrain: SteppingStonesConfig, time_limit_s: float, randomize_dynamics: bool,
             render_mode: str | None, config: LocomotionEnvConfig | None,
             cameras: bool | tuple[DepthCamera, ...], strict_actions: bool,
-            engine: str) -> LocomotionEnv:
-    return LocomotionEnv(SteppingStonesScene(terrain), CourseTask(), cameras=_cameras(cameras),
+            engine: str, layout: str) -> LocomotionEnv:
+    return LocomotionEnv(SteppingStonesScene(terrain), CourseTask(),
+                         cameras=_cameras(cameras, layout),
                          config=_config(time_limit_s, randomize_dynamics, config),
                          render_mode=render_mode, strict_actions=strict_actions,
-                         engine=engine)
+                         engine=engine, camera_layout=_layout_name(cameras, layout))
 
 
 def make_uneven_stepping_stones(time_limit_s: float = 40.0, randomize_dynamics: bool = True,
@@ -200,10 +218,11 @@ def make_uneven_stepping_stones(time_limit_s: float = 40.0, randomize_dynamics: 
                                 terrain: SteppingStonesConfig = UNEVEN_STEPPING_STONES,
                                 cameras: bool | tuple[DepthCamera, ...] = True,
                                 strict_actions: bool = False,
-                                engine: str = DEFAULT_ENGINE) -> LocomotionEnv:
-    """`piars/UnevenSteppingStones-v0`: 12 stones, neighbour height offsets U[0.13, 0.2] m."""
+                                engine: str = DEFAULT_ENGINE,
+                                camera_layout: str = DEFAULT_CAMERA_LAYOUT) -> LocomotionEnv:
+    """`piars/UnevenSteppingStones-v1`: 12 stones, neighbour height offsets U[0.13, 0.2] m."""
     return _stones(terrain, time_limit_s, randomize_dynamics, render_mode, config, cameras,
-                   strict_actions, engine)
+                   strict_actions, engine, camera_layout)
 
 
 def make_easy_stepping_stones(time_limit_s: float = 40.0, randomize_dynamics: bool = True,
@@ -212,10 +231,11 @@ def make_easy_stepping_stones(time_limit_s: float = 40.0, randomize_dynamics: bo
                               terrain: SteppingStonesConfig = EASY_STEPPING_STONES,
                               cameras: bool | tuple[DepthCamera, ...] = True,
                               strict_actions: bool = False,
-                              engine: str = DEFAULT_ENGINE) -> LocomotionEnv:
-    """`piars/EasySteppingStones-v0`: the sim-to-real training course, offsets U[0.13, 0.16] m."""
+                              engine: str = DEFAULT_ENGINE,
+                              camera_layout: str = DEFAULT_CAMERA_LAYOUT) -> LocomotionEnv:
+    """`piars/EasySteppingStones-v1`: the sim-to-real training course, offsets U[0.13, 0.16] m."""
     return _stones(terrain, time_limit_s, randomize_dynamics, render_mode, config, cameras,
-                   strict_actions, engine)
+                   strict_actions, engine, camera_layout)
 
 
 def make_four_stone_course(time_limit_s: float = 15.0, randomize_dynamics: bool = True,
@@ -224,10 +244,11 @@ def make_four_stone_course(time_limit_s: float = 15.0, randomize_dynamics: bool 
                            terrain: SteppingStonesConfig = FOUR_STONE_COURSE,
                            cameras: bool | tuple[DepthCamera, ...] = True,
                            strict_actions: bool = False,
-                           engine: str = DEFAULT_ENGINE) -> LocomotionEnv:
-    """`piars/FourStoneCourse-v0`: the physical course, four stones, gaps U[0.12, 0.18] m."""
+                           engine: str = DEFAULT_ENGINE,
+                           camera_layout: str = DEFAULT_CAMERA_LAYOUT) -> LocomotionEnv:
+    """`piars/FourStoneCourse-v1`: the physical course, four stones, gaps U[0.12, 0.18] m."""
     return _stones(terrain, time_limit_s, randomize_dynamics, render_mode, config, cameras,
-                   strict_actions, engine)
+                   strict_actions, engine, camera_layout)
 
 
 def make_quincuncial_piles(time_limit_s: float = 25.0, randomize_dynamics: bool = True,
@@ -236,13 +257,14 @@ def make_quincuncial_piles(time_limit_s: float = 25.0, randomize_dynamics: bool 
                            terrain: QuincuncialPilesConfig = QUINCUNCIAL_PILES,
                            cameras: bool | tuple[DepthCamera, ...] = True,
                            strict_actions: bool = False,
-                           engine: str = DEFAULT_ENGINE) -> LocomotionEnv:
-    """`piars/QuincuncialPiles-v0`: a 4 m field of 0.15 m piles on a rotated quincunx."""
+                           engine: str = DEFAULT_ENGINE,
+                           camera_layout: str = DEFAULT_CAMERA_LAYOUT) -> LocomotionEnv:
+    """`piars/QuincuncialPiles-v1`: a 4 m field of 0.15 m piles on a rotated quincunx."""
     return LocomotionEnv(QuincuncialPilesScene(terrain), CourseTask(),
-                         cameras=_cameras(cameras),
+                         cameras=_cameras(cameras, camera_layout),
                          config=_config(time_limit_s, randomize_dynamics, config),
                          render_mode=render_mode, strict_actions=strict_actions,
-                         engine=engine)
+                         engine=engine, camera_layout=_layout_name(cameras, camera_layout))
 
 
 def make_moving_platforms(time_limit_s: float = 40.0, randomize_dynamics: bool = True,
@@ -251,13 +273,14 @@ def make_moving_platforms(time_limit_s: float = 40.0, randomize_dynamics: bool =
                           terrain: MovingPlatformsConfig = MOVING_PLATFORMS,
                           cameras: bool | tuple[DepthCamera, ...] = True,
                           strict_actions: bool = False,
-                          engine: str = DEFAULT_ENGINE) -> LocomotionEnv:
-    """`piars/MovingPlatforms-v0`: 10 oscillating stones, 3-frame depth stacks."""
+                          engine: str = DEFAULT_ENGINE,
+                          camera_layout: str = DEFAULT_CAMERA_LAYOUT) -> LocomotionEnv:
+    """`piars/MovingPlatforms-v1`: 10 oscillating stones, 3-frame depth stacks."""
     return LocomotionEnv(MovingPlatformsScene(terrain), CourseTask(),
-                         cameras=_cameras(cameras, frame_stack=3),
+                         cameras=_cameras(cameras, camera_layout, frame_stack=3),
                          config=_config(time_limit_s, randomize_dynamics, config),
                          render_mode=render_mode, strict_actions=strict_actions,
-                         engine=engine)
+                         engine=engine, camera_layout=_layout_name(cameras, camera_layout))
 
 
 def make_indoor_navigation(time_limit_s: float = 60.0, randomize_dynamics: bool = True,
@@ -266,11 +289,14 @@ def make_indoor_navigation(time_limit_s: float = 60.0, randomize_dynamics: bool 
                            terrain: IndoorNavigationConfig = INDOOR_NAVIGATION,
                            cameras: bool | tuple[DepthCamera, ...] = True,
                            strict_actions: bool = False,
-                           engine: str = DEFAULT_ENGINE) -> LocomotionEnv:
+                           engine: str = DEFAULT_ENGINE,
+                           camera_layout: str = DEFAULT_CAMERA_LAYOUT) -> LocomotionEnv:
     """`piars/IndoorNavigation-v0`: reach a goal 3-10 m (geodesic) away on a generated floor."""
     return LocomotionEnv(IndoorNavigationScene(terrain),
                          NavigationTask(goal_radius_m=terrain.goal_radius_m),
-                         cameras=_cameras(cameras, navigation=True),
+                         cameras=_cameras(cameras, DEFAULT_CAMERA_LAYOUT, navigation=True),
                          config=_config(time_limit_s, randomize_dynamics, config),
                          render_mode=render_mode, strict_actions=strict_actions,
-                         engine=engine)
+                         engine=engine,
+                         camera_layout="navigation" if cameras is True else
+                         _layout_name(cameras, "navigation"))

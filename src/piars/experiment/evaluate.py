@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from piars.config import check_env_id
+from piars.envs import registered_camera_layout
 from piars.errors import ConfigError
 from piars.experiment.checkpoint import atomic_write_text
 from piars.experiment.pretrained import resolve_run_dir
@@ -132,7 +133,15 @@ def task_env_args(trained: TrainedPolicy, task: str | None, time_limit_s: float 
 
 
 def check_compatible(trained: TrainedPolicy, env: Any, env_id: str) -> None:
-    """The task must give the observations the policy was trained on."""
+    """The task must give the observations the policy was trained on: the same shapes, and
+    images from the same camera placement (a policy of one layout reads the other's images
+    without error, and wrongly)."""
+    trained_layout = registered_camera_layout(trained.env_id, dict(trained.config.env.kwargs))
+    env_layout = getattr(getattr(env, "unwrapped", env), "camera_layout", None)
+    if trained_layout is not None and env_layout is not None and trained_layout != env_layout:
+        raise ConfigError(f"--task {env_id!r}: its cameras are laid out as {env_layout!r} but "
+                          f"the policy was trained on {trained.env_id} ({trained_layout!r}); "
+                          "evaluate it on a task id of the same version")
     want, _ = observation_shapes(trained.observation_space)
     have, _ = observation_shapes(env.observation_space)
     for key, shape in want.items():

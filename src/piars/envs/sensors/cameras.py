@@ -3,9 +3,10 @@
 Two cameras ride on the Laikago base:
 
 - ``depth_front``: an Intel D435 (87 x 58 deg field of view) on the front face of the chassis,
-  pitched down 45 deg for the locomotion tasks (it sees the ground from about 0.4 m to 1.7 m ahead
-  of the base at the nominal height) and 8 deg for navigation (its optical axis meets the floor
-  about 3 m ahead of the camera);
+  pitched down for the locomotion tasks by the env version's camera layout (:data:`CAMERA_LAYOUTS`:
+  70 deg on the -v1 ids, so that it sees the strip where the front feet land; 45 deg on the
+  -v0 ids, which sees the ground only from about 0.41 m ahead) and 8 deg for navigation (its
+  optical axis meets the floor about 3 m ahead of the camera);
 - ``depth_rear``: an Intel L515 (70 x 55 deg) under the belly, looking straight down at the feet,
   its 70 deg (image width) along the robot's length.
 
@@ -64,8 +65,8 @@ class DepthCameraConfig:
     render_height_px: int = 48
     frame_stack: int = 1
     noise: DepthNoiseParams = field(default_factory=DepthNoiseParams)
-    # Whether the robot's own body can come into view (the belly camera sees the legs; the
-    # front camera, in front of the chassis and pitched down at most 45 deg, never does).
+    # Whether the robot's own body can come into view (the belly camera sees the legs, and so
+    # does a front camera pitched down past about 60 deg; at 45 deg it never does).
     sees_robot: bool = True
 
     def __post_init__(self) -> None:
@@ -91,19 +92,54 @@ class DepthCameraConfig:
 # the D435 sits just in front of its front face, the L515 just below its belly.
 FRONT_MOUNT_POSITION_BASE_M = (0.29, 0.0, -0.03)
 BELLY_MOUNT_POSITION_BASE_M = (0.0, 0.0, -0.12)
-FRONT_PITCH_LOCOMOTION_RAD = math.radians(45.0)
 FRONT_PITCH_NAVIGATION_RAD = math.radians(8.0)
 
 
+@dataclass(frozen=True)
+class CameraLayout:
+    """How the two cameras are placed on the locomotion tasks. A different layout is a different
+    observation, so each layout has its own environment versions (`piars.envs`)."""
+
+    name: str
+    front_pitch_down_rad: float
+    front_sees_robot: bool  # a steep front camera sees the front legs
+    description: str
+
+
+CAMERA_LAYOUTS: dict[str, CameraLayout] = {
+    layout.name: layout for layout in (
+        CameraLayout("front45", math.radians(45.0), False,
+                     "the -v0 ids: the front camera sees the ground from 0.41 m ahead, the "
+                     "belly camera to 0.23 m; the front feet land between, unseen"),
+        CameraLayout("front70", math.radians(70.0), True,
+                     "the -v1 ids: the front camera sees the ground from 0.22 to 0.77 m ahead, "
+                     "the belly camera from -0.23 to 0.23 m: every foothold is in view"),
+    )}
+DEFAULT_CAMERA_LAYOUT = "front70"
+FRONT_PITCH_LOCOMOTION_RAD = CAMERA_LAYOUTS[DEFAULT_CAMERA_LAYOUT].front_pitch_down_rad
+
+
+def camera_layout(name: str) -> CameraLayout:
+    """The layout called ``name``; a ConfigError names the known ones."""
+    try:
+        return CAMERA_LAYOUTS[name]
+    except (KeyError, TypeError):
+        raise ConfigError(f"camera_layout: must be one of {sorted(CAMERA_LAYOUTS)}, got "
+                          f"{name!r}") from None
+
+
 def d435_front_config(pitch_down_rad: float = FRONT_PITCH_LOCOMOTION_RAD, far_m: float = 3.0,
-                      frame_stack: int = 1, noise: DepthNoiseParams | None = None
-                      ) -> DepthCameraConfig:
-    """The front camera: D435 field of view 87 x 58 deg, minimum range 0.2 m."""
+                      frame_stack: int = 1, noise: DepthNoiseParams | None = None,
+                      sees_robot: bool | None = None) -> DepthCameraConfig:
+    """The front camera: D435 field of view 87 x 58 deg, minimum range 0.2 m. ``sees_robot``
+    None: whether a camera at this pitch can see the front legs (pitched past 60 deg)."""
+    if sees_robot is None:
+        sees_robot = pitch_down_rad > math.radians(60.0)
     return DepthCameraConfig(
         name="depth_front", horizontal_fov_deg=87.0, vertical_fov_deg=58.0, near_m=0.2,
         far_m=far_m, mount_position_base_m=FRONT_MOUNT_POSITION_BASE_M,
         pitch_down_rad=pitch_down_rad, frame_stack=frame_stack,
-        noise=DepthNoiseParams() if noise is None else noise, sees_robot=False)
+        noise=DepthNoiseParams() if noise is None else noise, sees_robot=sees_robot)
 
 
 def l515_belly_config(frame_stack: int = 1, noise: DepthNoiseParams | None = None
@@ -209,9 +245,15 @@ class DepthCamera:
         return np.stack(self._frames, axis=0)
 
 
-def default_cameras(navigation: bool = False, frame_stack: int = 1) -> tuple[DepthCamera, ...]:
-    """The paper's pair: the D435 in front (pitched for the task) and the L515 under the belly."""
-    front = d435_front_config(
-        pitch_down_rad=FRONT_PITCH_NAVIGATION_RAD if navigation else FRONT_PITCH_LOCOMOTION_RAD,
-        far_m=6.0 if navigation else 3.0, frame_stack=frame_stack)
+def default_cameras(navigation: bool = False, frame_stack: int = 1,
+                    layout: str = DEFAULT_CAMERA_LAYOUT) -> tuple[DepthCamera, ...]:
+    """The paper's pair: the D435 in front (pitched by ``layout`` for the locomotion tasks, up
+    for navigation) and the L515 under the belly."""
+    chosen = camera_layout(layout)
+    if navigation:
+        front = d435_front_config(pitch_down_rad=FRONT_PITCH_NAVIGATION_RAD, far_m=6.0,
+                                  frame_stack=frame_stack, sees_robot=False)
+    else:
+        front = d435_front_config(pitch_down_rad=chosen.front_pitch_down_rad,
+                                  frame_stack=frame_stack, sees_robot=chosen.front_sees_robot)
     return DepthCamera(front), DepthCamera(l515_belly_config(frame_stack=frame_stack))
