@@ -4,7 +4,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from piars.moments import Moments
+from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD, Moments
 from piars.runtime.normalizer import (
     FLAT_KEY,
     MomentsCollector,
@@ -55,13 +55,46 @@ def test_dict_observations_are_normalised_per_key():
     assert np.array_equal(out["goal"], np.ones(2))  # no statistics: passed through
 
 
-def test_empty_normaliser_is_the_identity_and_constant_features_are_not_scaled():
+def test_empty_normaliser_is_the_identity_and_a_constant_feature_is_floored_and_clipped():
     norm = ObservationNormalizer()
     x = np.array([1.0, -2.0])
     assert np.array_equal(norm.snapshot()(x), x)
     norm.merge([{FLAT_KEY: Moments.from_batch(np.array([[1.0, 0.0], [1.0, 2.0], [1.0, 4.0]]))}])
-    out = norm.snapshot()(np.array([3.0, 2.0]))
-    assert np.allclose(out, [2.0, 0.0])
+    snapshot = norm.snapshot()
+    assert snapshot.std[FLAT_KEY][0] == NORMALIZER_MIN_STD  # a constant: the floor, not 0
+    # A change of 2 in the constant feature is 200 floored stds: cut at the clip.
+    assert np.allclose(snapshot(np.array([3.0, 2.0])), [NORMALIZER_CLIP, 0.0])
+    assert np.allclose(snapshot(np.array([1.0 + 0.05, 2.0])), [5.0, 0.0])
+
+
+def test_the_encoder_normalises_by_the_same_rule():
+    import torch
+
+    from piars.nets.encoder import ObservationNormalizer as EncoderNormalizer
+
+    batch = np.array([[1.0, 0.0], [1.0, 2.0], [1.0, 4.0]])
+    engine = ObservationNormalizer()
+    engine.merge([{"x": Moments.from_batch(batch)}])
+    encoder = EncoderNormalizer({"x": (2,)})
+    encoder.update({"x": torch.as_tensor(batch)})
+    probe = np.array([[1.05, 7.0], [3.0, -40.0]])
+    want = np.stack([engine.snapshot()({"x": row})["x"] for row in probe])
+    got = encoder.normalize("x", torch.as_tensor(probe)).numpy()
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    assert np.abs(got).max() == NORMALIZER_CLIP
+
+
+def test_a_checkpoint_of_the_legacy_rule_keeps_it():
+    norm = ObservationNormalizer()
+    norm.merge([{FLAT_KEY: Moments.from_batch(np.array([[1.0, 0.0], [1.0, 2.0], [1.0, 4.0]]))}])
+    state = norm.state_dict()
+    del state["min_std"]  # what checkpoints written before the shared rule hold
+    state["clip"] = None
+    legacy = ObservationNormalizer()
+    legacy.load_state_dict(state)
+    # The legacy rule: a std below 1e-8 taken as 1, nothing clipped.
+    assert np.allclose(legacy.snapshot()(np.array([3.0, 2.0])), [2.0, 0.0])
+    assert legacy.state_dict()["min_std"] is None
 
 
 def test_clip_and_state_round_trip():

@@ -22,6 +22,7 @@ import yaml
 
 import piars.envs  # noqa: F401  (registers the piars environment ids that check_env_id knows)
 from piars.errors import ConfigError
+from piars.moments import NORMALIZER_CLIP
 from piars.nets.pi_heads import CRITICS as PI_CRITICS
 from piars.plugins import resolve
 from piars.runtime.policies import POLICIES
@@ -57,7 +58,7 @@ class ARSConfig:
     adam_beta2: float = 0.999
     adam_eps: float = 1e-8
     noise_table_size: int = 10_000_000  # float32 entries; must be >= the searched parameters
-    obs_clip: float | None = None      # clip normalised observations to +-obs_clip (V2)
+    obs_clip: float | None = NORMALIZER_CLIP  # clip normalised observations (V2); null: none
     record_fraction: float = 0.0       # share of training rollouts returned as trajectories
 
 

@@ -14,6 +14,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# The rule of every observation normaliser (the ARS engine's, `piars.runtime.normalizer`, and
+# the encoder's, `piars.nets.encoder`): x -> clip((x - mean) / max(std, MIN_STD), +-CLIP).
+# The floor keeps a feature that barely varied in the statistics (a depth pixel that always
+# saw the same stone top, a contact flag that never changed) from being multiplied by up to
+# 1/std when it does change: 1 cm, 0.01 rad or 0.01 of an action unit is below any change
+# that matters to the policy. The clip bounds what is left; `benchmarks/normalizer_range.py`
+# measures how often it binds (docs/NETWORKS.md).
+NORMALIZER_MIN_STD = 1e-2
+NORMALIZER_CLIP = 10.0
+
 
 @dataclass
 class Moments:

@@ -48,6 +48,7 @@ from torch.nn import functional as F
 from piars.algos.pi import PITrainer
 from piars.config import PIConfig, SACConfig
 from piars.errors import ConfigError
+from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD
 from piars.nets.encoder import (
     PROPRIO_KEY,
     Encoder,
@@ -70,7 +71,8 @@ class IdentityEncoder(nn.Module):
     """phi = the flat (normalised) observation; no parameters. Same interface as `Encoder`."""
 
     def __init__(self, proprio_dim: int, normalize: bool = True,
-                 clip_observations: float | None = 10.0, min_std: float = 1e-2) -> None:
+                 clip_observations: float | None = NORMALIZER_CLIP,
+                 min_std: float = NORMALIZER_MIN_STD) -> None:
         super().__init__()
         self.proprio_dim = int(proprio_dim)
         self.latent_dim = self.proprio_dim

@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from piars.errors import ConfigError
-from piars.moments import Moments
+from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD, Moments
 
 PROPRIO_KEY = "proprio"
 GOAL_KEY = "goal"
@@ -84,15 +84,16 @@ class ObservationNormalizer(nn.Module):
     The statistics only change when ``update`` or ``set_statistics`` is called (on the learner),
     so they are frozen while a policy rolls out. Elements whose standard deviation is below
     ``min_std`` (constant pixels, for example) are divided by ``min_std`` rather than blown up;
-    normalised values are clipped to ``[-clip, clip]`` (no clipping when ``clip`` is None).
+    normalised values are clipped to ``[-clip, clip]`` (no clipping when ``clip`` is None). The
+    defaults are the rule of every normaliser (`piars.moments.NORMALIZER_MIN_STD`).
     Before the first update the normaliser is the identity (mean 0, variance 1).
     """
 
     def __init__(
         self,
         shapes: Mapping[str, Sequence[int]],
-        clip: float | None = 10.0,
-        min_std: float = 1e-2,
+        clip: float | None = NORMALIZER_CLIP,
+        min_std: float = NORMALIZER_MIN_STD,
     ) -> None:
         super().__init__()
         if clip is not None and not clip > 0:
@@ -214,8 +215,8 @@ class Encoder(nn.Module):
         conv_channels: int = 8,
         camera_features: int = 64,
         normalize: bool = True,
-        clip_observations: float | None = 10.0,
-        min_std: float = 1e-2,
+        clip_observations: float | None = NORMALIZER_CLIP,
+        min_std: float = NORMALIZER_MIN_STD,
     ) -> None:
         super().__init__()
         if proprio_dim < 1:

@@ -19,6 +19,7 @@ import torch
 from torch import nn
 
 from piars.errors import ConfigError
+from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD
 from piars.nets.encoder import (
     GOAL_KEY,
     PROPRIO_KEY,
@@ -45,8 +46,8 @@ class VisualPolicyConfig:
     camera_features: int = 64
     head_hidden: tuple[int, ...] = (64, 32)
     normalize_observations: bool = True
-    clip_observations: float | None = 10.0
-    min_std: float = 1e-2
+    clip_observations: float | None = NORMALIZER_CLIP
+    min_std: float = NORMALIZER_MIN_STD
     init: str = "scaled"
 
     def validate(self) -> None:
@@ -134,7 +135,9 @@ class VisualPolicy(nn.Module):
             if key in mean:
                 normalizer.set_statistics(key, mean[key], std[key])
         normalizer.clip = clip
-        normalizer.min_std = 1e-12  # the external std is already floored
+        # The snapshot's std is already floored, by the rule its statistics were kept with
+        # (`piars.runtime.normalizer`; old checkpoints have their own): divide by it as it is.
+        normalizer.min_std = 1e-12
         self.encoder.normalize = True
 
     def searched_parameter_names(self, subset: str) -> list[str]:

@@ -14,15 +14,17 @@ from typing import Any
 
 import numpy as np
 
-from piars.moments import Moments
+from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD, Moments
 
 Observation = np.ndarray | Mapping[str, np.ndarray]
 
 # The key under which a flat (non-dict) observation is stored.
 FLAT_KEY = ""
 
-# A feature whose standard deviation is below this is left unscaled (std taken as 1).
-MIN_STD = 1e-8
+# The rule of checkpoints written before `piars.moments.NORMALIZER_MIN_STD` (their state has no
+# "min_std"): a std below this was taken as 1, any other used as it was, nothing clipped. Such
+# policies keep the rule they were trained with (the policy shipped from the first campaign).
+LEGACY_TINY_STD = 1e-8
 
 
 def _items(obs: Observation) -> Iterable[tuple[str, np.ndarray]]:
@@ -31,9 +33,11 @@ def _items(obs: Observation) -> Iterable[tuple[str, np.ndarray]]:
     return ((FLAT_KEY, obs),)
 
 
-def _std(moments: Moments) -> np.ndarray:
+def _std(moments: Moments, min_std: float | None) -> np.ndarray:
     std = np.sqrt(moments.variance())
-    return np.where(std < MIN_STD, 1.0, std)
+    if min_std is None:
+        return np.where(std < LEGACY_TINY_STD, 1.0, std)
+    return np.maximum(std, min_std)
 
 
 @dataclass(frozen=True)
@@ -74,15 +78,19 @@ class MomentsCollector:
 
 
 class ObservationNormalizer:
-    """Running statistics on the learner; per key for dict observations."""
+    """Running statistics on the learner; per key for dict observations. Normalises as every
+    normaliser does (`piars.moments.NORMALIZER_MIN_STD`, ``clip``); ``min_std`` None is the
+    legacy rule of old checkpoints (`LEGACY_TINY_STD`)."""
 
-    def __init__(self, clip: float | None = None) -> None:
+    def __init__(self, clip: float | None = NORMALIZER_CLIP,
+                 min_std: float | None = NORMALIZER_MIN_STD) -> None:
         self.clip = clip
+        self.min_std = min_std
         self.moments: dict[str, Moments] = {}
 
     def snapshot(self) -> NormalizerSnapshot:
         mean = {k: m.mean.copy() for k, m in self.moments.items()}
-        std = {k: _std(m) for k, m in self.moments.items()}
+        std = {k: _std(m, self.min_std) for k, m in self.moments.items()}
         return NormalizerSnapshot(mean, std, self.clip)
 
     def merge(self, per_rollout: Iterable[Mapping[str, Moments]]) -> None:
@@ -98,8 +106,10 @@ class ObservationNormalizer:
         return max((m.count for m in self.moments.values()), default=0)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"clip": self.clip, "moments": {k: m.state() for k, m in self.moments.items()}}
+        return {"clip": self.clip, "min_std": self.min_std,
+                "moments": {k: m.state() for k, m in self.moments.items()}}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.clip = state["clip"]
+        self.min_std = state.get("min_std")  # absent: a checkpoint of the legacy rule
         self.moments = {k: Moments.from_state(m) for k, m in state["moments"].items()}
