@@ -1,5 +1,9 @@
 """`render_mode="rgb_array"`: the task's video view, depth images inset, goal/path/finish drawn."""
 
+import os
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -19,7 +23,7 @@ from piars.envs.rendering import (
 
 @pytest.mark.parametrize("engine", ["mujoco", "pybullet"])
 def test_render_insets_both_depth_images(engine):
-    env = gym.make("piars/UnevenSteppingStones-v0", render_mode="rgb_array", engine=engine)
+    env = gym.make("piars/UnevenSteppingStones-v1", render_mode="rgb_array", engine=engine)
     try:
         obs, _ = env.reset(seed=0)
         obs, *_ = env.step(np.zeros(20, dtype=np.float32))
@@ -95,7 +99,7 @@ def test_navigation_video_shows_the_robot_the_goal_and_the_path(seed):
 
 
 def test_course_video_outlines_the_finish_and_keeps_the_chase_view():
-    env = gym.make("piars/FourStoneCourse-v0", render_mode="rgb_array")
+    env = gym.make("piars/FourStoneCourse-v1", render_mode="rgb_array")
     try:
         env.reset(seed=0)
         base = env.unwrapped
@@ -110,3 +114,19 @@ def test_course_video_outlines_the_finish_and_keeps_the_chase_view():
         assert _colour_pixels(env.render(), FINISH_RGB) >= 10  # the arrow towards the finish
     finally:
         env.close()
+
+
+def _mujoco_gl_after(code: str, env: dict[str, str]) -> str:
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")} | env
+    out = subprocess.run([sys.executable, "-c", code + "; print(os.environ.get('MUJOCO_GL'))"],
+                         env=env, capture_output=True, text=True, check=True)
+    return out.stdout.strip().splitlines()[-1]
+
+
+def test_import_piars_leaves_the_opengl_backend_to_the_user():
+    assert _mujoco_gl_after("import os, piars", {}) == "None"
+    # The physics package picks headless EGL only without a display and a user's choice.
+    assert _mujoco_gl_after("import os, piars.envs.physics", {}) == "egl"
+    assert _mujoco_gl_after("import os, piars.envs.physics", {"DISPLAY": ":0"}) == "None"
+    assert _mujoco_gl_after("import os, piars.envs.physics", {"MUJOCO_GL": "osmesa"}) == "osmesa"

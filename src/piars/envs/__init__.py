@@ -12,13 +12,7 @@ the factories' defaults.
 
 from __future__ import annotations
 
-import os
-
 import gymnasium as gym
-
-# MuJoCo picks its OpenGL backend when it is first imported; videos of the MuJoCo engine render
-# headless through EGL unless the user chose another backend.
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 POLICY_DT_S = 0.05  # LocomotionEnvConfig.policy_dt_s: one env step, 20 Hz
 

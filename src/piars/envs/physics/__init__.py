@@ -7,9 +7,13 @@ world of that engine is made.
 
 from __future__ import annotations
 
+from piars.envs.physics.mujoco_gl import prefer_headless_gl
 from piars.envs.physics.settings import PhysicsSettings
 from piars.envs.physics.world import DepthView, MotorCommand, PhysicsWorld
 from piars.errors import ConfigError
+
+# Every engine module sits in this package, so this runs before mujoco is first imported.
+prefer_headless_gl()
 
 ENGINES = ("mujoco", "pybullet")
 DEFAULT_ENGINE = "mujoco"

@@ -53,10 +53,7 @@ from __future__ import annotations
 import math
 import os
 
-# Videos render headless through EGL unless the user chose another backend; mujoco reads this
-# when it is first imported.
-os.environ.setdefault("MUJOCO_GL", "egl")
-
+# MUJOCO_GL: the package's __init__ chose EGL before this import if there is no display.
 import mujoco
 import numba
 import numpy as np
