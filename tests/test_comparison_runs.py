@@ -21,7 +21,7 @@ def test_a_run_started_by_the_comparison_can_be_resumed_by_it():
     """`run_one` starts `piars train` with the settings plus a budget and the backend; the
     description in config.yaml then names those too, and must not read as another setting."""
     module = _script("piars_vs_ars")
-    settings = ["seed=0", "env.id=piars/UnevenSteppingStones-v0", "ars.num_directions=16",
+    settings = ["seed=0", "env.id=piars/UnevenSteppingStones-v1", "ars.num_directions=16",
                 "ars.top_directions=8", "ars.step_size=0.02"]
     written = to_dict(load_config("piars_quick", overrides=[
         *settings, "train.max_episodes=5000", "backend.name=serial", "train.progress=false"]))

@@ -144,7 +144,7 @@ def test_pi_k_follows_the_task_unless_set(preset):
     # The paper (Appendix A.1): k = 30 on indoor navigation, 5 on every other task.
     assert load_config(preset, overrides=[INDOOR]).pi.k == 30
     assert load_config(preset).pi.k == 5  # uneven stepping stones
-    for env_id in ("piars/QuincuncialPiles-v0", "piars/MovingPlatforms-v0"):
+    for env_id in ("piars/QuincuncialPiles-v1", "piars/MovingPlatforms-v1"):
         assert load_config(preset, overrides=[f"env.id={env_id}"]).pi.k == 5
     assert load_config(preset, overrides=[INDOOR, "algo=pisac"]).pi.k == 30
     # An explicit pi.k wins, whichever order the overrides come in.
@@ -158,7 +158,7 @@ def test_the_run_folder_config_shows_the_resolved_pi_k():
     assert dumped["pi"]["k"] == 30
     # Read back (a resume), the k stays even if the task's default were different.
     assert parse_config(dumped).pi.k == 30
-    dumped["env"]["id"] = "piars/UnevenSteppingStones-v0"
+    dumped["env"]["id"] = "piars/UnevenSteppingStones-v1"
     assert parse_config(dumped).pi.k == 30
     assert default_pi_k("piars/IndoorNavigation-v0") == 30
-    assert default_pi_k("piars/UnevenSteppingStones-v0") == 5
+    assert default_pi_k("piars/UnevenSteppingStones-v1") == 5

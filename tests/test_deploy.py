@@ -143,7 +143,7 @@ def test_load_log_rejects_other_files(tmp_path):
 
 
 def test_sim_robot_gives_raw_frames_and_ends_with_the_episode():
-    robot = SimRobot("piars/EasySteppingStones-v0", seed=2, raw_size_px=(80, 60),
+    robot = SimRobot("piars/EasySteppingStones-v1", seed=2, raw_size_px=(80, 60),
                      env_kwargs={"time_limit_s": 0.2})
     with robot:
         stats = ControlLoop(robot, lambda r: np.zeros(20, np.float32), realtime=False).run(

@@ -36,7 +36,7 @@ from piars.experiment.export import export_policy, load_exported
 from piars.experiment.run_folder import load_trained_policy
 from piars.experiment.runner import Runner
 
-ENV_ID = "piars/EasySteppingStones-v0"
+ENV_ID = "piars/EasySteppingStones-v1"
 
 
 def make_run(run_dir, env_id=ENV_ID):
@@ -123,10 +123,10 @@ def test_export_errors(tmp_path, capsys):
 
 def test_export_of_a_frame_stack_policy_matches_on_odd_sized_frames(tmp_path):
     """Moving platforms: 3-frame stacks kept by the runtime; 80x60 frames (2.5x down-sampling)."""
-    run_dir = make_run(tmp_path / "run", env_id="piars/MovingPlatforms-v0")
+    run_dir = make_run(tmp_path / "run", env_id="piars/MovingPlatforms-v1")
     trained = load_trained_policy(run_dir)
     assert trained.observation_space["depth_front"].shape == (3, 24, 32)
-    robot = SimRobot("piars/MovingPlatforms-v0", seed=6, raw_size_px=(80, 60),
+    robot = SimRobot("piars/MovingPlatforms-v1", seed=6, raw_size_px=(80, 60),
                      env_kwargs={"time_limit_s": 1.0})
     recorder = LogRecorder(robot.policy_dt_s)
     with robot:

@@ -211,7 +211,7 @@ def test_train_writes_pi_metrics_and_a_checkpoint(tmp_path):
 
 def test_one_iteration_on_uneven_stepping_stones():
     # The real task: two (1, 24, 32) cameras and 48-d proprio; the replay keeps depth as uint16 mm.
-    cfg = config(env_id="piars/UnevenSteppingStones-v0", horizon=6, k=2, batch_size=8)
+    cfg = config(env_id="piars/UnevenSteppingStones-v1", horizon=6, k=2, batch_size=8)
     cfg.policy = EnginePolicyConfig(name="visual")
     cfg.ars.num_directions, cfg.ars.top_directions = 1, 1
     cfg.ars.noise_table_size = 50_000

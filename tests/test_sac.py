@@ -287,7 +287,7 @@ def test_bad_sac_settings_raise_config_error():
 
 def test_pisac_runs_on_uneven_stepping_stones():
     cfg = load_config(None, None, [
-        "algo=pisac", "env.id=piars/UnevenSteppingStones-v0", "env.max_episode_steps=6",
+        "algo=pisac", "env.id=piars/UnevenSteppingStones-v1", "env.max_episode_steps=6",
         "sac.steps_per_iteration=6", "sac.batch_size=4", "sac.learning_starts=0",
         "pi.k=2", "pi.batch_size=4", "replay.capacity_steps=100", "eval.episodes=0",
         "train.progress=false"])

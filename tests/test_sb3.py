@@ -10,7 +10,7 @@ import piars  # noqa: F401  (registers the environments)
 from piars.nets.encoder import CameraCNN, parameter_count
 from piars.sb3 import PIARSEncoderExtractor
 
-ENV_ID = "piars/UnevenSteppingStones-v0"
+ENV_ID = "piars/UnevenSteppingStones-v1"
 
 
 def _space(goal=False, stack=1):

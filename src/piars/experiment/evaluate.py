@@ -9,7 +9,7 @@ crossed, the goal reached), mean return with its standard error, distance travel
 line from the start, m), episode length, and a count of termination reasons. A table goes to the
 terminal and the JSON to ``RUN_DIR/eval.json`` (``eval-<task>.json`` with ``--task``).
 Any registered task works as long as its observations match the training task's (for example a
-stepping-stone policy on ``piars/FourStoneCourse-v0`` or ``piars/EasySteppingStones-v0``).
+stepping-stone policy on ``piars/FourStoneCourse-v1`` or ``piars/EasySteppingStones-v1``).
 """
 
 from __future__ import annotations
