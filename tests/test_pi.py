@@ -236,6 +236,37 @@ def test_sum_and_mean_reductions_give_the_same_adam_update():
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6)
 
 
+def test_weight_decay_adds_half_the_squared_norm_to_the_loss():
+    batch = filled_replay(episodes=8, length=20).sample(32, np.random.default_rng(0))
+    plain = make_trainer(seed=3, batch_size=32)
+    decayed = make_trainer(seed=3, batch_size=32, weight_decay=1e-3)
+    with torch.no_grad():
+        squares = sum(float(p.pow(2).sum()) for p in plain.parameters())
+        gap = float(decayed.total_loss(decayed.losses(batch))
+                    - plain.total_loss(plain.losses(batch)))
+    assert squares > 0
+    assert gap == pytest.approx(0.5 * 1e-3 * squares, rel=1e-4)
+
+
+def test_per_tensor_clip_bounds_each_gradient_global_clip_their_norm():
+    batch = filled_replay(episodes=8, length=20).sample(32, np.random.default_rng(0))
+    norms = {}
+    for mode in ("global", "per_tensor"):
+        trainer = make_trainer(seed=3, batch_size=32, max_grad_norm=0.5, grad_clip=mode)
+        # Keep the clipped gradients: make the optimiser step a no-op.
+        trainer.optimizer.step = lambda: None
+        reported = trainer.step(batch)["pi/grad_norm"]
+        grads = [p.grad for p in trainer.parameters() if p.grad is not None]
+        each = torch.stack([torch.linalg.vector_norm(g) for g in grads])
+        norms[mode] = (reported, each)
+    assert norms["global"][0] == pytest.approx(norms["per_tensor"][0])  # before clipping
+    assert norms["global"][0] > 0.5  # so clipping binds
+    assert float(torch.linalg.vector_norm(norms["global"][1])) == pytest.approx(0.5, rel=1e-4)
+    per_tensor = norms["per_tensor"][1]
+    assert float(per_tensor.max()) <= 0.5 * (1 + 1e-4)
+    assert float(torch.linalg.vector_norm(per_tensor)) > 0.5  # each bounded, not their norm
+
+
 def test_state_dict_round_trip_resumes_exactly():
     replay = filled_replay(episodes=8, length=20)
     batches = [replay.sample(32, np.random.default_rng(i)) for i in range(3)]
@@ -280,7 +311,8 @@ def test_flat_ground_encoder_uses_proprio_as_the_future():
 def test_config_validation():
     for field, value in (("k", 0), ("batch_size", 1), ("learning_rate", 0.0),
                          ("temperature", -1.0), ("reduction", "max"), ("critic", "l2"),
-                         ("reward_normalization", "minmax")):
+                         ("reward_normalization", "minmax"), ("grad_clip", "per_layer"),
+                         ("weight_decay", -1e-5)):
         with pytest.raises(ConfigError, match=f"pi.{field}"):
             PIConfig(**{field: value}).validate()
 

@@ -102,6 +102,9 @@ class TrainConfig:
 
 REDUCTIONS = ("sum", "mean")
 REWARD_NORMALIZATIONS = ("running", "none")
+# How pi.max_grad_norm clips: "global", the norm of all gradients together; "per_tensor", each
+# parameter tensor's gradient on its own (as the authors' released code does).
+GRAD_CLIPS = ("global", "per_tensor")
 
 
 @dataclass
@@ -123,6 +126,10 @@ class PIConfig:
     reward_weight: float = 1.0
     reduction: str = "sum"
     max_grad_norm: float | None = None
+    grad_clip: str = "global"
+    # An L2 penalty weight_decay * sum(p^2) / 2 over the encoder and the auxiliary networks,
+    # added to the loss before the gradients are clipped (not AdamW's decoupled decay).
+    weight_decay: float = 0.0
     # "running": the reward loss sees (r - mean) / std with the running moments of every reward
     # sampled so far, so its weight against InfoNCE does not depend on the task's reward units
     # (per-step progress rewards of ~0.01 m otherwise make it vanish). "none": raw rewards.
@@ -156,6 +163,10 @@ class PIConfig:
                               f"allowed: {', '.join(REWARD_NORMALIZATIONS)}")
         if self.max_grad_norm is not None and not self.max_grad_norm > 0:
             raise ConfigError(f"pi.max_grad_norm: must be > 0 or null, got {self.max_grad_norm}")
+        if self.grad_clip not in GRAD_CLIPS:
+            raise ConfigError(f"pi.grad_clip: {self.grad_clip!r}; allowed: {', '.join(GRAD_CLIPS)}")
+        if not self.weight_decay >= 0:
+            raise ConfigError(f"pi.weight_decay: must be >= 0, got {self.weight_decay}")
 
 
 @dataclass

@@ -163,7 +163,22 @@ class PITrainer:
 
     def total_loss(self, terms: Mapping[str, torch.Tensor]) -> torch.Tensor:
         per_sample = terms["infonce"] + self.config.reward_weight * terms["reward"]
-        return per_sample.sum() if self.config.reduction == "sum" else per_sample.mean()
+        loss = per_sample.sum() if self.config.reduction == "sum" else per_sample.mean()
+        if self.config.weight_decay > 0:
+            squares = torch.stack([p.pow(2).sum() for p in self.parameters()]).sum()
+            loss = loss + 0.5 * self.config.weight_decay * squares
+        return loss
+
+    def _clip_gradients(self) -> float:
+        """Clip by pi.max_grad_norm; returns the norm of all gradients before clipping."""
+        parameters = [p for p in self.parameters() if p.grad is not None]
+        if self.config.grad_clip == "global":
+            return float(torch.nn.utils.clip_grad_norm_(parameters, self.config.max_grad_norm))
+        total = torch.linalg.vector_norm(
+            torch.stack([torch.linalg.vector_norm(p.grad) for p in parameters]))
+        for p in parameters:
+            torch.nn.utils.clip_grad_norm_([p], self.config.max_grad_norm)
+        return float(total)
 
     def step(self, batch: Mapping[str, Any]) -> dict[str, float]:
         """One Adam step; returns per-sample mean losses and the InfoNCE top-1 accuracy."""
@@ -177,8 +192,7 @@ class PITrainer:
         loss.backward()
         grad_norm = float("nan")
         if self.config.max_grad_norm is not None:
-            grad_norm = float(torch.nn.utils.clip_grad_norm_(self.parameters(),
-                                                             self.config.max_grad_norm))
+            grad_norm = self._clip_gradients()
         self.optimizer.step()
         self.num_steps += 1
         with torch.no_grad():
