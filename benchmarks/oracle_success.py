@@ -1,23 +1,33 @@
-"""Solvability check: success rate of the scripted oracle against action 0, per engine.
+"""Solvability check: success rate of the scripted oracle, the sensor-limited oracle and
+action 0, per engine.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/oracle_success.py --episodes 50 --engine mujoco
+    OPENBLAS_NUM_THREADS=1 python benchmarks/oracle_success.py --episodes 50 --engine mujoco \
+        --policies oracle sensor_oracle action0
 
-Runs each policy on each course for N episodes (seeds 0..N-1, the same terrains for both
-policies and both engines) and prints the success rate, the mean final x, the termination
-reasons and the mean episode length, then one line per course, engine and policy:
-    RESULT course=<id> engine=<name> policy=<oracle|action0> success=<x> mean_final_x=<m>
-        cpu_s_per_sim_s=<x>
+Runs each policy on each course for N episodes (seeds 0..N-1, or with `--final-courses SEED`
+the campaign's final evaluation courses `piars.experiment.evaluate.episode_seeds(SEED, N)`;
+the same terrains for every policy and engine) and prints the success rate, the mean final x,
+the termination reasons and the mean episode length, then one line per course, engine and
+policy:
+    RESULT course=<id> engine=<name> policy=<oracle|sensor_oracle|action0> success=<x>
+        mean_final_x=<m> cpu_s_per_sim_s=<x>
 (the last on the same line: CPU seconds of this process per simulated second).
-Dynamics randomisation stays on (the training default); the cameras are off, since neither
-policy looks at them. `--friction-cone pyramid|cone` overrides each engine's default
-(`PhysicsSettings.friction_cone`: MuJoCo's elliptic cone, Bullet's pyramid). Goal
-(issue 15): the oracle crosses uneven stepping stones in at least 90 % of 50 courses on MuJoCo.
+`sensor_oracle` is the oracle's planner limited to what the course id's cameras see in their
+current frames (`piars.envs.oracle.SensorLimitedOracle`; -v0 and -v1 ids differ in the camera
+layout): it says whether a policy that sees these frames could cross. Dynamics randomisation
+stays on (the training default); the env's own cameras are off (the sensor oracle renders the
+layout's rays itself, without the sensor noise and pipeline that no policy here reads).
+`--friction-cone pyramid|cone` overrides each engine's default (`PhysicsSettings.friction_cone`:
+MuJoCo's elliptic cone, Bullet's pyramid). Goals: the oracle crosses uneven stepping stones in
+at least 90 % of 50 courses on MuJoCo; so does the sensor-limited oracle on the -v1 cameras, on
+both engines.
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import math
 import time
 from dataclasses import replace
 
@@ -27,20 +37,52 @@ limit_threads()
 
 import numpy as np  # noqa: E402
 
-from piars.envs import paper_tasks  # noqa: E402
+from piars.envs import paper_tasks, registered_camera_layout  # noqa: E402
 from piars.envs.locomotion_env import LocomotionEnvConfig  # noqa: E402
-from piars.envs.oracle import SteppingStoneOracle  # noqa: E402
+from piars.envs.oracle import SensorLimitedOracle, SteppingStoneOracle  # noqa: E402
 from piars.envs.physics import ENGINES  # noqa: E402
 from piars.envs.physics.settings import PhysicsSettings  # noqa: E402
+from piars.envs.sensors.cameras import (  # noqa: E402
+    DepthCamera,
+    d435_front_config,
+    default_cameras,
+)
+from piars.experiment.evaluate import episode_seeds  # noqa: E402
 
-COURSES = {
-    "piars/UnevenSteppingStones-v0": paper_tasks.make_uneven_stepping_stones,
-    "piars/FourStoneCourse-v0": paper_tasks.make_four_stone_course,
-    "piars/EasySteppingStones-v0": paper_tasks.make_easy_stepping_stones,
+_FACTORIES = {
+    "UnevenSteppingStones": paper_tasks.make_uneven_stepping_stones,
+    "FourStoneCourse": paper_tasks.make_four_stone_course,
+    "EasySteppingStones": paper_tasks.make_easy_stepping_stones,
 }
+COURSES = {f"piars/{name}-{version}": make for name, make in _FACTORIES.items()
+           for version in ("v0", "v1")}
+POLICIES = ("oracle", "sensor_oracle", "action0")
 
 
-def run(make, policy, episodes: int, seed0: int, engine: str, verbose: bool = False,
+def sensor_cameras(course: str, front_pitch_deg: float | None = None,
+                   belly_mount_x_m: float | None = None) -> tuple[DepthCamera, ...]:
+    """The course id's cameras, or a trial layout: the front camera at another pitch (seeing
+    the legs when pitched past 60 deg), the belly camera moved along x."""
+    front, belly = default_cameras(layout=registered_camera_layout(course))
+    if front_pitch_deg is not None:
+        front = DepthCamera(d435_front_config(pitch_down_rad=math.radians(front_pitch_deg)))
+    if belly_mount_x_m is not None:
+        mount = belly.config.mount_position_base_m
+        belly = DepthCamera(replace(belly.config,
+                                    mount_position_base_m=(belly_mount_x_m, *mount[1:])))
+    return front, belly
+
+
+def make_policy(name: str, course: str, cameras: tuple[DepthCamera, ...]):
+    """``act(env)`` for a policy name; the sensor oracle sees through ``cameras``."""
+    if name == "oracle":
+        return SteppingStoneOracle().act
+    if name == "sensor_oracle":
+        return SensorLimitedOracle(cameras=cameras).act
+    return lambda env: np.zeros(20)
+
+
+def run(make, policy, seeds: list[int], engine: str, verbose: bool = False,
         friction_cone: str | None = None, time_step_s: float | None = None) -> dict:
     physics = PhysicsSettings(friction_cone=friction_cone, time_step_s=time_step_s)
     config = replace(LocomotionEnvConfig(), physics=physics)
@@ -48,8 +90,8 @@ def run(make, policy, episodes: int, seed0: int, engine: str, verbose: bool = Fa
     reasons: collections.Counter = collections.Counter()
     successes, distances, lengths = 0, [], []
     cpu0 = time.process_time()
-    for episode in range(episodes):
-        env.reset(seed=seed0 + episode)
+    for seed in seeds:
+        env.reset(seed=seed)
         while True:
             action = policy(env)
             _, _, terminated, truncated, info = env.step(action)
@@ -60,11 +102,11 @@ def run(make, policy, episodes: int, seed0: int, engine: str, verbose: bool = Fa
         lengths.append(float(info["time_s"]))
         reasons[info["termination_reason"]] += 1
         if verbose:
-            print(f"  seed {seed0 + episode}: {info['termination_reason']} at "
+            print(f"  seed {seed}: {info['termination_reason']} at "
                   f"{info['time_s']:.1f} s, x {distances[-1]:.2f} m", flush=True)
     cpu_s = time.process_time() - cpu0
     env.close()
-    return {"success_rate": successes / episodes, "mean_x_m": float(np.mean(distances)),
+    return {"success_rate": successes / len(seeds), "mean_x_m": float(np.mean(distances)),
             "mean_length_s": float(np.mean(lengths)), "reasons": dict(reasons),
             "cpu_s_per_sim_s": cpu_s / float(np.sum(lengths))}
 
@@ -73,28 +115,37 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--courses", nargs="*", default=["piars/UnevenSteppingStones-v0",
-                                                         "piars/FourStoneCourse-v0"],
+    parser.add_argument("--final-courses", type=int, default=None, metavar="SEED",
+                        help="the campaign's final evaluation courses of this seed (2000 in "
+                             "benchmarks/campaign.py) instead of seeds 0..N-1")
+    parser.add_argument("--courses", nargs="*", default=["piars/UnevenSteppingStones-v1",
+                                                         "piars/FourStoneCourse-v1"],
                         choices=sorted(COURSES))
     parser.add_argument("--engine", nargs="+", default=["mujoco"], choices=ENGINES,
                         help="one or more engines, run on the same seeds")
     parser.add_argument("--policies", nargs="+", default=["oracle", "action0"],
-                        choices=["oracle", "action0"])
+                        choices=POLICIES)
     parser.add_argument("--verbose", action="store_true", help="a line per episode")
+    parser.add_argument("--front-pitch-deg", type=float, default=None,
+                        help="sensor_oracle only: try the front camera at this pitch instead of "
+                             "the course id's layout")
+    parser.add_argument("--belly-mount-x-m", type=float, default=None,
+                        help="sensor_oracle only: try the belly camera at this x (base frame)")
     parser.add_argument("--friction-cone", choices=["pyramid", "cone"], default=None,
                         help="default: the engine's (MuJoCo elliptic cone, Bullet pyramid)")
     parser.add_argument("--time-step-s", type=float, default=None,
                         help="physics time step (default: the engine's, ENGINE_TIME_STEP_S)")
     args = parser.parse_args()
-    oracle = SteppingStoneOracle()
-    policies = {"oracle": oracle.act, "action0": lambda env: np.zeros(20)}
+    seeds = (list(range(args.seed, args.seed + args.episodes)) if args.final_courses is None
+             else episode_seeds(args.final_courses, args.episodes))
     for course in args.courses:
         for engine in args.engine:
             for name in args.policies:
                 t0 = time.perf_counter()
-                result = run(COURSES[course], policies[name], args.episodes, args.seed, engine,
+                cameras = sensor_cameras(course, args.front_pitch_deg, args.belly_mount_x_m)
+                result = run(COURSES[course], make_policy(name, course, cameras), seeds, engine,
                              args.verbose, args.friction_cone, args.time_step_s)
-                print(f"{course:30s} {engine:8s} {name:7s} episodes {args.episodes:3d}  success "
+                print(f"{course:30s} {engine:8s} {name:13s} episodes {args.episodes:3d}  success "
                       f"{result['success_rate']:.2f}  mean final x {result['mean_x_m']:.2f} m  "
                       f"mean length {result['mean_length_s']:.1f} s  reasons "
                       f"{result['reasons']}  ({time.perf_counter() - t0:.0f} s)", flush=True)

@@ -1,8 +1,9 @@
 """A scripted oracle for the stone courses: it reads the true terrain and picks safe footholds.
 
-The solvability check of issue 4 and a reference line for learning curves. It is not a policy
-the robot could run (it reads ground truth: the base pose and velocity, the gait clock and the
-scene's ``ground_height_m``), and it is not tuned to be optimal.
+The stone courses' solvability check and a reference line for learning curves;
+:class:`SensorLimitedOracle` is the same planner limited to what the cameras see now. Neither is
+a policy the robot could run (they read ground truth: the base pose and velocity, the gait clock
+and the scene's ``ground_height_m``), and they are not tuned to be optimal.
 
 Per policy step:
 1. plan a cruise speed (from ``speeds_mps``, nearest the preferred one) at which every landing
@@ -32,6 +33,7 @@ from piars.envs.control.controller import (
     ACTION_LOW,
     NOMINAL_FOOTHOLDS_XY,
 )
+from piars.envs.terrain_view import DepthFrame, Terrain, TrueTerrain, VisibleTerrain
 from piars.errors import ConfigError
 
 _MID = 0.5 * (ACTION_LOW + ACTION_HIGH)
@@ -85,13 +87,9 @@ class SteppingStoneOracle:
         self._probes = np.array([[0, 0], [m, 0], [-m, 0], [0, m], [0, -m], [m, m], [m, -m],
                                  [-m, m], [-m, -m]], dtype=np.float64)
 
-    def _surface(self, scene, xy: np.ndarray) -> float:
-        """The height of one surface under the toe and its margin, or -inf if not one surface."""
-        heights = [scene.ground_height_m(float(xy[0] + dx), float(xy[1] + dy))
-                   for dx, dy in self._probes]
-        if not all(math.isfinite(h) for h in heights) or max(heights) - min(heights) > 1e-3:
-            return -math.inf
-        return heights[0]
+    def _terrain(self, env, stance_height_m: float) -> Terrain:
+        """What the planner may know of the ground this step: here all of it."""
+        return TrueTerrain(env.unwrapped.scene)
 
     def act(self, env) -> np.ndarray:
         base_env = env.unwrapped
@@ -99,6 +97,14 @@ class SteppingStoneOracle:
         scene = base_env.scene
         gait = base_env.controller.gait
         p = self.params
+        # The stance feet stand on known ground (their heights follow from the kinematics).
+        feet_world = state.foot_positions_world
+        contact = state.foot_contacts
+        stance_height = (np.mean([scene.ground_height_m(*f[:2]) for f in feet_world[contact]])
+                         if contact.any() else state.ground_height_m)
+        if not math.isfinite(stance_height):
+            stance_height = state.ground_height_m
+        terrain = self._terrain(env, float(stance_height))
         yaw = state.yaw_rad
         c, s = math.cos(yaw), math.sin(yaw)
         rot = np.array([[c, -s], [s, c]])
@@ -118,7 +124,7 @@ class SteppingStoneOracle:
         t_lift = np.where(in_cycle < t_stance, t_stance - in_cycle, cycle - in_cycle + t_stance)
         # Desired yaw-frame velocity: a cruise speed at which no upcoming landing is forced
         # into a gap, and a drift back to the centre line y = 0.
-        cruise = self._plan_speed(scene, position[0], t_lift, t_swing, cycle)
+        cruise = self._plan_speed(terrain, position[0], t_lift, t_swing, cycle)
         stone = getattr(scene, "finish_stone", None)
         if stone is not None:
             # Stop with the middle of the four nominal footholds over the stone's centre.
@@ -130,12 +136,6 @@ class SteppingStoneOracle:
         gain = np.array([0.25, 0.1])  # the controller's inverse-Raibert gains
         wanted = gain * (v_goal - velocity_yaw) + 0.5 * t_swing * velocity_yaw
         wanted = np.clip(wanted, ACTION_LOW[:2], ACTION_HIGH[:2])
-        feet_world = state.foot_positions_world
-        contact = state.foot_contacts
-        stance_height = (np.mean([scene.ground_height_m(*f[:2]) for f in feet_world[contact]])
-                         if contact.any() else state.ground_height_m)
-        if not math.isfinite(stance_height):
-            stance_height = state.ground_height_m
         command = _MID.copy()
         command[[0, 3, 6, 9]] = wanted[0]
         command[[1, 4, 7, 10]] = wanted[1]
@@ -144,7 +144,8 @@ class SteppingStoneOracle:
         soon = np.flatnonzero(t_lift <= base_env.config.policy_dt_s + 1e-3)
         for group in _groups(soon, t_lift):
             base_at_landing = position + predicted_world * (t_lift[group[0]] + t_swing)
-            offsets_x, surfaces = self._choose_group(scene, rot, base_at_landing, group, wanted)
+            offsets_x, surfaces = self._choose_group(terrain, rot, base_at_landing, group,
+                                                     wanted)
             for leg, offset_x, surface in zip(group, offsets_x, surfaces, strict=True):
                 command[3 * leg] = offset_x
                 rise = surface - stance_height if math.isfinite(surface) else 0.0
@@ -155,28 +156,37 @@ class SteppingStoneOracle:
         assert action.shape == (ACTION_DIM,)
         return action
 
-    def _profile(self, scene) -> tuple[np.ndarray, np.ndarray]:
-        """Safe landing points along the course centre line (cached per terrain)."""
-        layout = getattr(scene, "layout", None)
-        if layout is None or layout is not self._profile_layout:
-            finish = getattr(scene, "finish_x_m", None) or 10.0
+    def _profile(self, terrain: Terrain, x_now: float) -> tuple[np.ndarray, np.ndarray]:
+        """Safe landing points along the course centre line: over the whole course, cached per
+        terrain, where the terrain is fixed; from 1 m behind to 3 m ahead, every step, where it
+        is what the cameras see now."""
+        layout = terrain.layout
+        if terrain.fixed and layout is not None and layout is self._profile_layout:
+            return self._profile_x, self._profile_safe
+        if terrain.fixed:
+            finish = getattr(terrain, "finish_x_m", None) or 10.0
             xs = np.arange(-1.0, finish + 3.0, self.params.profile_step_m)
-            m = self.params.safety_margin_m
-            heights = np.array([[scene.ground_height_m(float(x + dx), 0.0) for dx in (-m, 0.0, m)]
-                                for x in xs])
-            finite = np.isfinite(heights).all(axis=1)
-            spread = np.ptp(np.where(np.isfinite(heights), heights, 0.0), axis=1)
-            safe = finite & (spread < 1e-3)
+        else:
+            step = self.params.profile_step_m
+            start = step * math.floor((x_now - 1.0) / step)
+            xs = start + step * np.arange(int(round(4.0 / step)))
+        m = self.params.safety_margin_m
+        probes_x = (xs[:, None] + np.array([-m, 0.0, m])[None, :]).ravel()
+        heights = terrain.heights_m(probes_x, np.zeros_like(probes_x)).reshape(xs.size, 3)
+        finite = np.isfinite(heights).all(axis=1)
+        spread = np.ptp(np.where(np.isfinite(heights), heights, 0.0), axis=1)
+        safe = finite & (spread < 1e-3)
+        if terrain.fixed:
             self._profile_layout, self._profile_x, self._profile_safe = layout, xs, safe
-        return self._profile_x, self._profile_safe
+        return xs, safe
 
-    def _plan_speed(self, scene, x_now: float, t_lift: np.ndarray, t_swing: float,
+    def _plan_speed(self, terrain: Terrain, x_now: float, t_lift: np.ndarray, t_swing: float,
                     cycle: float) -> float:
         """The cruise speed nearest the preferred one whose landings all have a safe point in
         reach (the action's foothold range), checked over the planning horizon; the earliest
         forced landing counts most."""
         p = self.params
-        xs, safe = self._profile(scene)
+        xs, safe = self._profile(terrain, x_now)
         # Prefix sums give the number of safe points in any window in O(1).
         cum = np.concatenate([[0], np.cumsum(safe)])
         step = p.profile_step_m
@@ -197,19 +207,27 @@ class SteppingStoneOracle:
                 best, best_cost = v, cost
         return best
 
-    def _safe_surfaces(self, scene, rot, base_xy, leg: int, offset_y: float) -> np.ndarray:
-        """Surface height (or -inf) for every candidate x offset of one leg."""
+    def _safe_surfaces(self, terrain: Terrain, rot, base_xy, leg: int, offset_y: float
+                       ) -> np.ndarray:
+        """Surface height (or -inf) for every candidate x offset of one leg: the height of the
+        toe point where it and its margin probes lie on one surface (within 1 mm)."""
         nominal = NOMINAL_FOOTHOLDS_XY[leg]
-        return np.array([self._surface(scene, base_xy + rot @ (nominal + (ox, offset_y)))
-                         for ox in self._x_offsets])
+        toes = np.array([base_xy + rot @ (nominal + (ox, offset_y)) for ox in self._x_offsets])
+        x = (toes[:, 0:1] + self._probes[None, :, 0]).ravel()
+        y = (toes[:, 1:2] + self._probes[None, :, 1]).ravel()
+        heights = terrain.heights_m(x, y).reshape(toes.shape[0], self._probes.shape[0])
+        finite = np.isfinite(heights).all(axis=1)
+        spread = np.ptp(np.where(finite[:, None], heights, 0.0), axis=1)
+        one_surface = finite & (spread <= 1e-3)
+        return np.where(one_surface, heights[:, 0], -math.inf)
 
-    def _choose_group(self, scene, rot, base_xy, group, wanted) -> tuple[list, list]:
+    def _choose_group(self, terrain: Terrain, rot, base_xy, group, wanted) -> tuple[list, list]:
         """x offsets for legs that lift off together: all safe if possible, each near ``wanted``,
         and their mean near ``wanted`` too, because the controller sets the base velocity from
         the mean foothold offset of the swinging legs (a lopsided choice changes the speed and
         spoils the landing prediction)."""
         xs = self._x_offsets
-        surfaces = [self._safe_surfaces(scene, rot, base_xy, leg, wanted[1]) for leg in group]
+        surfaces = [self._safe_surfaces(terrain, rot, base_xy, leg, wanted[1]) for leg in group]
         costs = []
         for surface in surfaces:
             safe = np.isfinite(surface)
@@ -225,6 +243,48 @@ class SteppingStoneOracle:
         chosen = [(int(i), 0), (int(j), 1)]
         return ([float(xs[k]) for k, _ in chosen],
                 [float(surfaces[n][k]) for k, n in chosen])
+
+
+class SensorLimitedOracle(SteppingStoneOracle):
+    """The oracle's planner restricted, at every policy step, to what the depth cameras see now.
+
+    The terrain it plans on (`piars.envs.terrain_view.VisibleTerrain`) is the true ground where
+    a ray of the current frame of some camera reaches it, and the height the stance feet stand
+    on everywhere else; no earlier frame is kept, as the policy keeps none. The frames are
+    rendered from the cameras' own rays at the robot's actual pose (before sensor noise).
+
+    ``cameras``: the depth cameras whose rays count; None takes the env's own (an env made with
+    ``cameras=False`` then needs them passed: ``default_cameras(layout=...)`` of
+    `piars.envs.sensors.cameras`, the layout of the id being `registered_camera_layout(id)`).
+    """
+
+    def __init__(self, params: OracleParams | None = None, cameras=None) -> None:
+        super().__init__(params)
+        self.cameras = None if cameras is None else tuple(cameras)
+        self.last_terrain: VisibleTerrain | None = None
+
+    def frames(self, env) -> list[DepthFrame]:
+        """The current frame of every camera, rendered at the robot's pose."""
+        base_env = env.unwrapped
+        cameras = self.cameras if self.cameras is not None else tuple(base_env.cameras)
+        if not cameras:
+            raise ConfigError("SensorLimitedOracle: the env has no cameras (made with "
+                              "cameras=False): pass the cameras whose rays count, e.g. "
+                              "cameras=default_cameras(layout='front70')")
+        robot = base_env.robot
+        frames = []
+        for camera in cameras:
+            eye, forward, up = camera.pose_world(robot.base_position_world,
+                                                 robot.base_quaternion_xyzw)
+            view = camera.depth_view(eye, forward, up)
+            frames.append(DepthFrame(view, base_env.world.depth_image(view),
+                                     camera.config.far_m))
+        return frames
+
+    def _terrain(self, env, stance_height_m: float) -> Terrain:
+        self.last_terrain = VisibleTerrain(env.unwrapped.scene, self.frames(env),
+                                           stance_height_m)
+        return self.last_terrain
 
 
 def _groups(legs: np.ndarray, t_lift: np.ndarray) -> list[list[int]]:
