@@ -1,4 +1,4 @@
-"""The learning campaign (issue 18): PI-ARS against end-to-end ARS, with the same network.
+"""The learning campaign of docs/RESULTS.md: PI-ARS against end-to-end ARS, same network.
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/campaign.py --task UnevenSteppingStones \
         --seeds 0 1 2 --episodes 5000 --directions 4 --top 2 --step-size 0.005 \

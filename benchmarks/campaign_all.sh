@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The whole learning campaign of issue 18, resumable: run it again after a stop and every run
+# The whole learning campaign (docs/RESULTS.md), resumable: run it again after a stop and every run
 # goes on from its last checkpoint (campaign.py skips what is already done).
 #
 #   benchmarks/campaign_all.sh [DIRECTIONS TOP STEP_SIZE NOISE_STD]    # defaults: 16 8 0.02 0.02

@@ -1,4 +1,4 @@
-"""Robustness check of the task environments (issue 4): random and extreme actions.
+"""Robustness check of the task environments: no action, however wild, breaks an episode.
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/env_robustness.py --episodes 200
 

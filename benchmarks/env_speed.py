@@ -17,8 +17,8 @@ Lines for scripts:
     RESULT task=<id> engine=<name> policy_steps_per_s=<x> sim_s_per_wall_s=<x> sim_s_per_cpu_s=<x>
     ROUNDS task=<id> engine=<name> sim_s_per_wall_s=<per round, comma-separated> median=<x> max=<x>
     RATIO task=<id> mujoco_over_pybullet=<x> cpu_ratio=<x>
-Goals (issue 15): ratio >= 3 on every task; >= 10 simulated s per wall s per core on uneven
-stepping stones with MuJoCo.
+Goals (the speed table of docs/BENCHMARKS.md): ratio >= 3 on every task; >= 10 simulated s
+per wall s per core on uneven stepping stones with MuJoCo.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Representation check (issue 5): does PI training make z_t more informative?
+"""Representation check (docs/NETWORKS.md): does PI training make z_t more informative?
 
 1. Collect episodes on a task (default: uneven stepping stones) with a behaviour policy: the
    nominal gait (action 0) plus per-episode random offsets and per-step Gaussian noise, which

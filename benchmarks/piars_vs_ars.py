@@ -1,4 +1,4 @@
-"""PI-ARS against end-to-end ARS at one machine's scale (issue 5, docs/RESULTS.md section 2).
+"""PI-ARS against end-to-end ARS at one machine's scale (docs/RESULTS.md section 2).
 
 Runs `piars train` for every (task, algorithm, seed) with the quick presets and the same
 episode budget, in `--lanes` parallel processes (serial backend each, one core per lane), one

@@ -1,4 +1,4 @@
-"""Ship a campaign's best PI-ARS policy for a task inside the package (issue 18).
+"""Ship a campaign's best PI-ARS policy for a task inside the package (--pretrained NAME).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/ship_policy.py --task UnevenSteppingStones \
         --root runs/campaign --json docs/results/campaign.json --check-episodes 5

@@ -21,7 +21,7 @@ def box_world(engine: str, boxes=(), floor_top_m: float = 0.0, moving=(), robot_
         spawn_xy_m=(0.0, 0.0), spawn_yaw_rad=0.0, moving=tuple(moving),
         floor_half_extents_xy_m=(20.0, 20.0)))
     if robot_at is not None:
-        world.add_robot(Laikago.standing_base_position(robot_at), 0.0, STANDING_URDF, 1.0, 0.01)
+        world.add_robot(Laikago.standing_base_position(robot_at), 0.0, STANDING_URDF, 1.0)
     world.finalize()
     return world
 

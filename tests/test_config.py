@@ -112,7 +112,7 @@ def test_algorithms_can_register_their_own_sections():
                                 {"pi": "_piars_test_algo:PIConfig"})
     try:
         cfg = load_config("ars_mujoco_demo", overrides=["algo=toy", "pi.k=30"])
-        assert cfg.section("pi") == PIConfig(k=30)
+        assert cfg.pi == PIConfig(k=30)
         with pytest.raises(ConfigError, match="unknown config key 'pi.beta'"):
             load_config("ars_mujoco_demo", overrides=["algo=toy", "pi.beta=1"])
         with pytest.raises(ConfigError, match="unknown config key 'pi'"):

@@ -1,9 +1,10 @@
-"""The import graph of src/piars, read from the code itself: no cycles.
+"""The import graph of src/piars, read from the code itself: the layers in order, no cycles.
 
 Every ``import`` counts, also those inside functions. Subpackages (``piars.algos``,
 ``piars.envs``, ...) and top-level modules (``piars.config``, ``piars.cli``, ...) form the
-layers; a two-way dependency between two of them (or any longer cycle) fails, and so does a
-cycle between modules. Imports of piars code sit at the top of the files; a local one (for a
+layers, stacked in `LAYERS`: a layer imports only layers below it, so a new subpackage needs a
+place in the stack and an import that points up fails with the line that makes it. A cycle
+between modules fails too. Imports of piars code sit at the top of the files; a local one (for a
 module that loads a heavy dependency such as pybullet or numba) says why in a comment.
 """
 
@@ -61,6 +62,21 @@ def _graph() -> tuple[dict[str, set[str]], dict[tuple[str, str], str]]:
     return edges, where
 
 
+# Lowest first; the layers of one tier are independent of each other. `piars` itself (whose
+# __init__ registers the environments) sits above them all and is left out.
+LAYERS: list[set[str]] = [
+    {"piars.errors", "piars.moments"},
+    {"piars.plugins", "piars.extras"},
+    {"piars.envs", "piars.nets"},           # the simulator and the networks, independent
+    {"piars.env_api", "piars.runtime", "piars.sb3"},
+    {"piars.config"},
+    {"piars.algos"},
+    {"piars.experiment"},
+    {"piars.deploy"},
+    {"piars.cli"},
+]
+
+
 def _layer(module: str) -> str:
     """piars.algos.ars -> piars.algos; piars.config -> piars.config; piars -> piars."""
     parts = module.split(".")
@@ -109,12 +125,39 @@ def _layer_graph(edges, where):
     return layers, layer_where
 
 
-def test_the_layers_have_no_cycle():
+def _upward_imports(layers: dict[str, set[str]], layer_where: dict[tuple[str, str], str],
+                    order: list[set[str]]) -> list[str]:
+    tier = {layer: i for i, tier_layers in enumerate(order) for layer in tier_layers}
+    return [f"{a} imports {b} ({layer_where[(a, b)]})"
+            for a in sorted(layers) for b in sorted(layers[a])
+            if a in tier and b in tier and tier[b] >= tier[a]]
+
+
+def test_every_layer_has_a_place_in_the_stack():
+    edges, where = _graph()
+    layers, _ = _layer_graph(edges, where)
+    placed = set().union(*LAYERS)
+    assert set(layers) - {"piars"} == placed, (
+        f"not in LAYERS: {sorted(set(layers) - placed - {'piars'})}; "
+        f"in LAYERS but gone: {sorted(placed - set(layers))}")
+
+
+def test_each_layer_imports_only_layers_below_it():
     edges, where = _graph()
     layers, layer_where = _layer_graph(edges, where)
-    cycle = _find_cycle(layers)
-    assert cycle is None, "two-way dependency between layers: " + _describe(cycle, layer_where)
-    assert {"piars.algos", "piars.config", "piars.experiment", "piars.runtime"} <= set(layers)
+    upward = _upward_imports(layers, layer_where, LAYERS)
+    assert not upward, "imports that point up the stack: " + "; ".join(upward)
+
+
+def test_the_order_check_finds_an_import_that_points_up():
+    layers = {"piars.a": {"piars.b"}, "piars.b": set(), "piars.c": {"piars.b"}}
+    where = {("piars.a", "piars.b"): "a.py:1", ("piars.c", "piars.b"): "c.py:3"}
+    assert _upward_imports(layers, where, [{"piars.a"}, {"piars.b"}, {"piars.c"}]) == [
+        "piars.a imports piars.b (a.py:1)"]
+    # the same tier is not below
+    assert _upward_imports(layers, where, [{"piars.b", "piars.c"}, {"piars.a"}]) == [
+        "piars.c imports piars.b (c.py:3)"]
+    assert _upward_imports(layers, where, [{"piars.b"}, {"piars.a", "piars.c"}]) == []
 
 
 def test_the_modules_have_no_cycle():

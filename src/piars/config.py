@@ -290,9 +290,6 @@ class Config:
     train: TrainConfig = field(default_factory=TrainConfig)
     extra: dict[str, Any] = field(default_factory=dict)  # sections registered by algorithms
 
-    def section(self, name: str) -> Any:
-        return self.extra[name]
-
     def __getattr__(self, name: str) -> Any:
         # Algorithm sections read like the built-in ones: cfg.pi.k, cfg.replay, cfg.sac.
         extra = self.__dict__.get("extra") or {}

@@ -376,10 +376,6 @@ class SACAgent:
         return self.action_low + (np.asarray(action, np.float32) + 1.0) * 0.5 * (
             self.action_high - self.action_low)
 
-    def from_env(self, action: np.ndarray) -> np.ndarray:
-        return 2.0 * (np.asarray(action, np.float32) - self.action_low) / (
-            self.action_high - self.action_low) - 1.0
-
     # ------------------------------------------------------------ losses
 
     def critic_loss(self, batch: Mapping[str, Any], generator: torch.Generator

@@ -44,10 +44,6 @@ class RobotState:
     def yaw_rad(self) -> float:
         return float(self.rpy_rad[2])
 
-    @property
-    def com_height_above_ground_m(self) -> float:
-        return float(self.base_position_world[2] - self.ground_height_m)
-
 
 @runtime_checkable
 class Task(Protocol):

@@ -50,11 +50,6 @@ class EstimatorParams:
             )
 
 
-def yaw_of(rot_world_from_base: np.ndarray) -> float:
-    """Heading of the base x axis projected on the ground (R = Rz Ry Rx)."""
-    return math.atan2(rot_world_from_base[1, 0], rot_world_from_base[0, 0])
-
-
 @numba.njit(cache=True, nogil=True)
 def _filter_step(dt_s, accelerometer_base, rot, gyroscope_base, feet_base, feet_velocity_base,
                  stance, accel_var_step, odometry_var, gravity_mps2, clip_mps, v, var, buffer,

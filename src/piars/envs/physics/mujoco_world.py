@@ -315,7 +315,7 @@ class MuJoCoWorld:
                          for i in range(len(self._moving))]).reshape(-1, 3)
 
     def add_robot(self, base_position_world: np.ndarray, yaw_rad: float, standing_q: np.ndarray,
-                  foot_friction: float, foot_spinning_friction: float) -> None:
+                  foot_friction: float) -> None:
         robot = mujoco.MjSpec.from_string(laikago_model.robot_mjcf())
         frame = self._spec.worldbody.add_frame()
         frame.attach_body(robot.body(laikago_model.CHASSIS_BODY), ROBOT_PREFIX, "")
@@ -323,7 +323,6 @@ class MuJoCoWorld:
         self._robot_pose = (np.asarray(base_position_world, dtype=np.float64).copy(),
                             float(yaw_rad))
         self._foot_friction = foot_friction
-        del foot_spinning_friction  # condim 3: see the module docstring
 
     def finalize(self) -> None:
         m = self._spec.compile()

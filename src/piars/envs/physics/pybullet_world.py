@@ -196,7 +196,7 @@ class PyBulletWorld:
             body, physicsClientId=self.client)[0] for body in self.moving_body_ids]).reshape(-1, 3)
 
     def add_robot(self, base_position_world: np.ndarray, yaw_rad: float, standing_q: np.ndarray,
-                  foot_friction: float, foot_spinning_friction: float) -> None:
+                  foot_friction: float) -> None:
         c = self.client
         pybullet.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=c)
         flags = pybullet.URDF_ENABLE_CACHED_GRAPHICS_SHAPES
@@ -204,8 +204,7 @@ class PyBulletWorld:
             flags |= pybullet.URDF_USE_SELF_COLLISION
         quat = pybullet.getQuaternionFromEuler((0.0, 0.0, yaw_rad))
         if self._kept_body >= 0:
-            self._readopt(base_position_world, quat, standing_q, foot_friction,
-                          foot_spinning_friction)
+            self._readopt(base_position_world, quat, standing_q, foot_friction)
             return
         self.body_id = pybullet.loadURDF(
             URDF_LORES_PATH if self.lores_visuals else URDF_PATH,
@@ -219,7 +218,7 @@ class PyBulletWorld:
             self.nominal_inertias[link] = tuple(info[2])
         for toe in TOE_LINK_IDS:
             pybullet.changeDynamics(self.body_id, toe, lateralFriction=foot_friction,
-                                    spinningFriction=foot_spinning_friction,
+                                    spinningFriction=self.physics.foot_spinning_friction,
                                     physicsClientId=c)
         # Torque control: the default velocity motors must be off.
         pybullet.setJointMotorControlArray(
@@ -229,8 +228,7 @@ class PyBulletWorld:
             pybullet.resetJointState(self.body_id, joint, float(standing_q[i]), 0.0,
                                      physicsClientId=c)
 
-    def _readopt(self, base_position_world, quat, standing_q, foot_friction,
-                 foot_spinning_friction) -> None:
+    def _readopt(self, base_position_world, quat, standing_q, foot_friction) -> None:
         """Put the kept body back in the standing pose: a reset without loading the URDF."""
         c = self.client
         self.body_id = self._kept_body
@@ -243,7 +241,7 @@ class PyBulletWorld:
                                      physicsClientId=c)
         for toe in TOE_LINK_IDS:
             pybullet.changeDynamics(self.body_id, toe, lateralFriction=foot_friction,
-                                    spinningFriction=foot_spinning_friction,
+                                    spinningFriction=self.physics.foot_spinning_friction,
                                     physicsClientId=c)
 
     def finalize(self) -> None:
@@ -374,11 +372,6 @@ class PyBulletWorld:
             target = [centre[0] + s * axis[0], centre[1] + s * axis[1], centre[2] + s * axis[2]]
             pybullet.changeConstraint(constraint, jointChildPivot=target,
                                       maxForce=MOVING_MAX_FORCE_N, physicsClientId=self.client)
-
-    def step_bare(self, steps: int) -> None:
-        """Physics steps alone, the last torques held (benchmarks: bare physics cost)."""
-        for _ in range(steps):
-            pybullet.stepSimulation(physicsClientId=self.client)
 
     def set_base_external_force(self, force_base_n: np.ndarray | None) -> None:
         self._external_force_base = None if force_base_n is None else [

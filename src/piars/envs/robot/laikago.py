@@ -114,12 +114,6 @@ def _rpy_xyzw(x: float, y: float, z: float, w: float) -> tuple[float, float, flo
     return roll, pitch, yaw
 
 
-def rot_from_rpy(rpy: np.ndarray) -> np.ndarray:
-    out = np.empty((3, 3))
-    _rotation_from_rpy(float(rpy[0]), float(rpy[1]), float(rpy[2]), out)
-    return out
-
-
 def rpy_from_quaternion(quaternion_xyzw: np.ndarray) -> np.ndarray:
     """Roll, pitch, yaw (R = Rz(yaw) Ry(pitch) Rx(roll), PyBullet's getEulerFromQuaternion)."""
     x, y, z, w = (float(v) for v in quaternion_xyzw)
@@ -243,7 +237,7 @@ class Laikago:
     def load(self, position_world: np.ndarray, yaw_rad: float) -> None:
         """Put the robot standing above position_world (the ground point under the robot)."""
         self.world.add_robot(self.standing_base_position(position_world), yaw_rad, STANDING_URDF,
-                             self.physics.foot_friction, self.physics.foot_spinning_friction)
+                             self.physics.foot_friction)
 
     @staticmethod
     def standing_base_position(ground_point_world: np.ndarray) -> np.ndarray:
