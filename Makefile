@@ -18,9 +18,11 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	$(VENV)/bin/piars demo
 
-# pytest exits 5 when it collects no tests: treat that as the failure it is.
+# The suite without the statistical checks marked slow (minutes each; `pytest -m slow` runs
+# them). pytest exits 5 when it collects no tests, all deselected included: treat that as the
+# failure it is.
 test: $(STAMP)
-	$(PY) -m pytest; rc=$$?; \
+	$(PY) -m pytest -m "not slow"; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; \
 	exit $$rc
 

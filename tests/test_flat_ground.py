@@ -179,15 +179,18 @@ def _check_walks(seeds, allowed_failures, engine="mujoco"):
 
 
 def test_action_zero_walks_with_dynamics_randomisation(engine):
+    """The suite's check of the walk: 3 randomised seeds, none may fall (the slow test below
+    asks the same of 20 seeds, allowing one)."""
     _check_walks(range(100, 103), allowed_failures=0, engine=engine)
 
 
-@pytest.mark.slow
+@pytest.mark.slow  # `make test` leaves it out; `pytest -m slow` runs it
 @pytest.mark.timeout(1800)  # 400 simulated seconds: past the suite's 600 s on a busy machine
 @pytest.mark.parametrize("engine", ENGINES)
 def test_action_zero_walks_twenty_seeds(engine):
-    """Action 0 walks 20 s at 0.15-0.45 m/s in at least 19 of 20 seeds (issue 15: on both
-    engines; the MuJoCo run costs about a third of the PyBullet one)."""
+    """Action 0 walks 20 s at 0.15-0.45 m/s in at least 19 of 20 seeds, on both engines: the
+    controller must walk with either simulator under dynamics randomisation (the MuJoCo run
+    costs about a third of the PyBullet one)."""
     _check_walks(range(20), allowed_failures=1, engine=engine)
 
 
