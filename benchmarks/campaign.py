@@ -51,6 +51,7 @@ from piars.config import read_yaml  # noqa: E402
 from piars.envs.oracle import SteppingStoneOracle  # noqa: E402
 from piars.experiment.evaluate import episode_seeds, evaluate_run  # noqa: E402
 from piars.experiment.logger import read_metrics  # noqa: E402
+from piars.runtime.episodes import run_episode  # noqa: E402
 from piars.runtime.noise import STREAM_ENV, STREAM_EVAL, derive_seed  # noqa: E402
 from piars.runtime.rollout import make_env  # noqa: E402
 
@@ -94,24 +95,19 @@ def run_policy(task: str, policy: str, seeds: list[int], engine: str) -> dict:
     """The scripted oracle or action 0 on `seeds` at the full time limit, cameras off."""
     env = make_env(f"piars/{task}-v0", {"engine": engine, "cameras": False}, None)
     oracle = SteppingStoneOracle()
-    returns, distances, successes = [], [], []
+
+    def act(obs: object) -> np.ndarray:
+        return oracle.act(env) if policy == "oracle" else np.zeros(env.action_space.shape)
+
     try:
-        for seed in seeds:
-            env.reset(seed=seed)
-            total = 0.0
-            while True:
-                action = oracle.act(env) if policy == "oracle" else np.zeros(env.action_space.shape)
-                _, reward, terminated, truncated, info = env.step(action)
-                total += float(reward)
-                if terminated or truncated:
-                    break
-            returns.append(total)
-            distances.append(float(info["distance_travelled_m"]))
-            successes.append(bool(info["success"]))
+        episodes = [run_episode(env, act, seed) for seed in seeds]
     finally:
         env.close()
-    return {"return_mean": statistics.mean(returns), "distance_mean_m": statistics.mean(distances),
-            "success_rate": statistics.mean(successes), "episodes": len(seeds)}
+    return {"return_mean": statistics.mean(e.episode_return for e in episodes),
+            "distance_mean_m": statistics.mean(float(e.info["distance_travelled_m"])
+                                               for e in episodes),
+            "success_rate": statistics.mean(bool(e.info["success"]) for e in episodes),
+            "episodes": len(seeds)}
 
 
 def references(args: argparse.Namespace, root: Path) -> dict:

@@ -28,9 +28,10 @@ from piars.algos.sac import SACAgent, TransitionReplay
 from piars.config import Config, PIConfig, ReplayConfig, SACConfig
 from piars.nets.encoder import as_observation_dict
 from piars.nets.policy import observation_shapes, visual_policy_config
+from piars.runtime.episodes import run_episode
 from piars.runtime.noise import STREAM_ENV, STREAM_INIT, derive_seed, stream_rng, torch_generator
 from piars.runtime.replay import stack_observations
-from piars.runtime.rollout import episode_outcome, make_env
+from piars.runtime.rollout import make_env
 
 # Seed streams of this module (the engine uses 0-5, PI-ARS 101-102).
 STREAM_SAC_ACT = 111
@@ -179,20 +180,12 @@ class SAC:
             horizon = self.config.eval.max_episode_steps
             self.eval_env = make_env(c.id, c.kwargs,
                                      c.max_episode_steps if horizon is None else horizon)
-        episodes = []
-        for seed in env_seeds:
-            raw, _ = self.eval_env.reset(seed=seed)
-            total, steps = 0.0, 0
-            while True:
-                action = self.agent.act(self._obs(raw), deterministic=True)
-                raw, reward, terminated, truncated, info = self.eval_env.step(
-                    self.agent.to_env(action))
-                total += float(reward)
-                steps += 1
-                if terminated or truncated:
-                    break
-            episodes.append(EvalEpisode(seed, total, steps, *episode_outcome(info)))
-        return episodes
+        def act(raw: Any) -> np.ndarray:
+            return self.agent.to_env(self.agent.act(self._obs(raw), deterministic=True))
+
+        episodes = [run_episode(self.eval_env, act, seed) for seed in env_seeds]
+        return [EvalEpisode(e.seed, e.episode_return, e.steps, e.success, e.distance_m)
+                for e in episodes]
 
     # ------------------------------------------------------------ state
 

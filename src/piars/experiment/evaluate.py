@@ -30,6 +30,7 @@ from piars.experiment.checkpoint import atomic_write_text
 from piars.experiment.pretrained import resolve_run_dir
 from piars.experiment.run_folder import TrainedPolicy, load_trained_policy
 from piars.nets.policy import observation_shapes
+from piars.runtime.episodes import run_episode
 from piars.runtime.noise import derive_seed
 from piars.runtime.rollout import make_env
 
@@ -142,21 +143,15 @@ def check_compatible(trained: TrainedPolicy, env: Any, env_id: str) -> None:
                               f"({trained.env_id}); pick a task with the same cameras and stacks")
 
 
-def run_episode(trained: TrainedPolicy, env: Any, seed: int) -> EpisodeResult:
-    obs, info = env.reset(seed=seed)
-    total, steps = 0.0, 0
-    reason = "running"
-    while True:
-        obs, reward, terminated, truncated, info = env.step(trained.act(obs))
-        total += float(reward)
-        steps += 1
-        if terminated or truncated:
-            reason = info.get("termination_reason") or ("max_episode_steps" if truncated
-                                                          else "terminated")
-            break
-    return EpisodeResult(seed, total, steps, bool(info.get("success", False)),
-                         float(info.get("distance_travelled_m", math.nan)), str(reason),
-                         float(info.get("time_s", math.nan)))
+def evaluation_episode(trained: TrainedPolicy, env: Any, seed: int) -> EpisodeResult:
+    """One episode of the trained policy; no success signal counts as a failure, no distance
+    or time as NaN."""
+    episode = run_episode(env, trained.act, seed)
+    info = episode.info
+    return EpisodeResult(seed, episode.episode_return, episode.steps,
+                         bool(info.get("success", False)),
+                         float(info.get("distance_travelled_m", math.nan)),
+                         episode.termination_reason, float(info.get("time_s", math.nan)))
 
 
 def evaluate_run(run_dir: Path | str, task: str | None = None, episodes: int = 10, seed: int = 0,
@@ -171,7 +166,7 @@ def evaluate_run(run_dir: Path | str, task: str | None = None, episodes: int = 1
     t0 = time.perf_counter()
     try:
         check_compatible(trained, env, env_id)
-        results = [run_episode(trained, env, s) for s in episode_seeds(seed, episodes)]
+        results = [evaluation_episode(trained, env, s) for s in episode_seeds(seed, episodes)]
     finally:
         env.close()
     returns = np.array([r.episode_return for r in results])

@@ -18,6 +18,7 @@ import torch
 
 import piars.envs  # noqa: F401  (registers the piars environment ids in this process)
 from piars.moments import Moments
+from piars.runtime.episodes import episode_outcome
 from piars.runtime.noise import STREAM_INIT, derive_seed, shared_noise_table
 from piars.runtime.normalizer import MomentsCollector, NormalizerSnapshot
 from piars.runtime.policies import (
@@ -93,14 +94,6 @@ class RolloutResult:
     # where the env reports no success (the MuJoCo benchmarks).
     success: bool | None = None
     distance_m: float | None = None  # info["distance_travelled_m"] at the end, where reported
-
-
-def episode_outcome(info: Mapping[str, Any]) -> tuple[bool | None, float | None]:
-    """(success, distance travelled in m) from an episode's last ``info``; None where the env
-    reports it not."""
-    success, distance = info.get("success"), info.get("distance_travelled_m")
-    return (None if success is None else bool(success),
-            None if distance is None else float(distance))
 
 
 def success_rate(flags: Sequence[bool | None]) -> float:
