@@ -132,7 +132,8 @@ def _noise_and_dropout(depth: np.ndarray, source: np.ndarray, normal: np.ndarray
                        edge_threshold_m: float, edge_p: np.float32, far: bool,
                        far_m: np.float32) -> None:
     """add_sensor_noise's arithmetic in one pass over ``depth`` (the float32 copy of
-    ``source``): the depth-dependent error (float32, in numpy's order), then a pixel goes
+    ``source``): the depth-dependent error (float32, in the order of the numpy reference in
+    tests/test_kernel_references.py), then a pixel goes
     missing (0) on random dropout, on an edge drawn by ``edge_u`` (a 4-neighbour of ``source``
     differs by more than the threshold) or beyond ``far_m``."""
     height, width = depth.shape

@@ -64,8 +64,8 @@ NOMINAL_FOOTHOLDS_XY = kinematics.foot_positions_base(STANDING_URDF)[:, :2].copy
 
 
 # The per-update arithmetic of the legs, compiled: a Python loop over four legs with numpy
-# calls on 3-vectors cost about ten times as much. The operations and their order are those of
-# the numpy code they replaced (results identical to the last bit).
+# calls on 3-vectors cost about ten times as much. Their numpy references are in
+# tests/test_kernel_references.py.
 @numba.njit(cache=True, nogil=True)
 def _swing_inputs(states, feet_base, rot_rp, landing_xy, landing_dz_m, ground_z_yaw_m,
                   touchdown_depth_m, phases, fraction, reach_down_m, lost_targets_base,
@@ -188,7 +188,8 @@ def _integrate_corrections(cmd, rpy_rad, dt_s, heading_ref_rad, max_heading_erro
                            com_height_m, max_height_correction_m):
     """The heading, attitude and height integrators of one update: returns (heading_ref_rad,
     desired_yaw_rate_radps, height_correction_m) and updates ``attitude_correction_rad`` in
-    place. Python's float operations in their order; ``_clip`` is Python's min(l, max(-l, v))."""
+    place. The float operations of its Python reference in tests/test_kernel_references.py, in
+    their order; ``_clip`` is Python's min(l, max(-l, v))."""
     yaw = rpy_rad[2]
     heading_ref_rad += cmd[19] * dt_s
     error = (heading_ref_rad - yaw + np.pi) % (2.0 * np.pi) - np.pi

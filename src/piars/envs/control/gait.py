@@ -180,8 +180,9 @@ def _plan_contacts(now_s: float, dt_s: float, offsets_s: np.ndarray, stance_s: f
                    swing_s: float, cycle_s: float, latched: np.ndarray, phases: np.ndarray,
                    states: np.ndarray, plan: np.ndarray) -> None:
     """GaitScheduler.contact_schedule into ``plan`` (horizon, 4); ``now_s`` includes the
-    boundary guard. The same float operations in the same order as the numpy original
-    (``k * dt + (now + offset)``, its mod, the remaining swing ``(1 - phase) * swing_s``)."""
+    boundary guard. The float operations of the numpy reference in
+    tests/test_kernel_references.py, in its order (``k * dt + (now + offset)``, its mod, the
+    remaining swing ``(1 - phase) * swing_s``)."""
     for k in range(plan.shape[0]):
         step_s = float(k) * dt_s
         for leg in range(NUM_LEGS):

@@ -218,8 +218,9 @@ def estimate_com_height(
     if not on.any():
         return float(previous_m)
     rot = np.asarray(rot_world_from_base, dtype=np.float64)
-    # numpy's product (the reference rounding), then its mean as numpy computes it for up to
-    # four values, a sum in order over the count, without np.mean's overhead.
+    # numpy's product (its BLAS rounding is what the trajectory digests hold), then its mean
+    # as numpy computes it for up to four values, a sum in order over the count, without
+    # np.mean's overhead.
     feet_z_world = (np.asarray(foot_positions_base, dtype=np.float64)[on] @ rot[2]).tolist()
     total = feet_z_world[0]
     for z in feet_z_world[1:]:

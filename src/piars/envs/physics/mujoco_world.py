@@ -93,8 +93,8 @@ _SQUARES_SAFE = 1e150
 
 
 # Per-update reads and writes of the robot's state and motor command, compiled: as numpy
-# calls on arrays of 3 to 12 entries they cost several times more. Same operations in the same
-# order as the numpy code they replaced.
+# calls on arrays of 3 to 12 entries they cost several times more. tests/test_kernel_references.py
+# checks them against MuJoCo's own accessors and `_set_motor_command_numpy`.
 @numba.njit(cache=True, nogil=True)
 def _read_base(qpos, qvel, free_qpos, free_qvel, position_world, quaternion_xyzw,
                velocity_world) -> None:
@@ -446,8 +446,8 @@ class MuJoCoWorld:
         _read_base(self._qpos, self._qvel, self._free_qpos, self._free_qvel, position_world,
                    quaternion_xyzw, velocity_world)
         v = self._free_qvel
-        # The free joint's angular velocity is in the body frame. (numpy's product: its BLAS
-        # rounding is the reference.)
+        # The free joint's angular velocity is in the body frame. (numpy's product, not a
+        # loop: its BLAS rounding is what the trajectory digests hold.)
         angular_velocity_world[:] = (self._xmat[self._chassis].reshape(3, 3)
                                      @ self._qvel[v + 3:v + 6])
 

@@ -72,7 +72,7 @@ def _highest_top(x: float, y: float, reach: float, cx: np.ndarray, cy: np.ndarra
                  top: np.ndarray, moved: bool, dx: np.ndarray, dy: np.ndarray,
                  dz: np.ndarray) -> float:
     """Highest top under (x, y), -inf if none: each box's test in its own frame (the float
-    operations of the numpy expressions this replaced, in their order). Unmoved boxes, sorted
+    operations of the reference in tests/test_kernel_references.py). Unmoved boxes, sorted
     by centre x, are searched only where their centre lies within ``reach`` of x (bisection);
     ``moved`` boxes, offset by (dx, dy, dz) each, are all tested."""
     first, end = 0, cx.shape[0]
