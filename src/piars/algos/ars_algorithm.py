@@ -1,9 +1,9 @@
 """ARS as an algorithm object: on MuJoCo's linear policies, and end-to-end on the paper's network.
 
 One iteration: the N directions and 2N rollouts of `ParameterSearch.training_specs` (each pair
-on one environment seed), `ars_update` on theta, then the merge of the observation statistics
-(V2 variants). ``ars_e2e`` is the same search over every parameter of the paper's network
-(phi and head, about 611k), the baseline PI-ARS is compared with.
+on one environment seed), then `ParameterSearch.step` (`ars_update` on theta, the merge of the
+observation statistics for V2 variants). ``ars_e2e`` is the same search over every parameter
+of the paper's network (phi and head, about 611k), the baseline PI-ARS is compared with.
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 from torch import nn
 
-from piars.algos.ars import ars_update
 from piars.algos.interface import ARS_CURVE_LABELS, Counters, EvalEpisode, IterationResult
 from piars.algos.search import ParameterSearch
 from piars.config import Config
@@ -53,16 +52,9 @@ class ARS:
 
     def update(self, counters: Counters,
                collected: tuple[np.ndarray, list[RolloutResult]]) -> IterationResult:
-        search = self.search
         offsets, results = collected
-        returns = np.array([r.ret for r in results]).reshape(-1, 2)  # (N, [+, -])
-        theta, stats = ars_update(search.theta, returns[:, 0], returns[:, 1], offsets,
-                                  search.noise, search.optimizer, search.top)
-        search.set_theta(theta)
-        search.merge_normalizer(results)
-        raw = np.array([r.raw_return for r in results])
-        return IterationResult(len(results), sum(r.steps for r in results),
-                               training_metrics(raw, stats))
+        metrics = self.search.step(offsets, results)
+        return IterationResult(len(results), sum(r.steps for r in results), metrics)
 
     def evaluate(self, env_seeds: Sequence[int]) -> list[EvalEpisode]:
         return self.search.evaluate(env_seeds)
@@ -75,13 +67,6 @@ class ARS:
 
     def close(self) -> None:
         self.search.close()
-
-
-def training_metrics(raw_returns: np.ndarray, stats: Any) -> dict[str, float]:
-    """The returns of the perturbed rollouts and the step's sizes (ARS, PI-ARS)."""
-    return {"return_mean": float(raw_returns.mean()), "return_max": float(raw_returns.max()),
-            "return_std": float(raw_returns.std()), "return_used_std": stats.return_std,
-            "grad_norm": stats.grad_norm, "theta_norm": stats.theta_norm}
 
 
 def env_spaces(config: Config) -> tuple[Any, Any]:

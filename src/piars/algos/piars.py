@@ -4,8 +4,9 @@ The network is the paper's (`piars.nets.policy.VisualPolicy`: encoder phi + head
 iteration, top to bottom:
 1. `PIARS.collect`: 2N rollouts of the head's N antithetic directions, with the phi current at
    the start of the iteration (the workers receive the whole network each iteration);
-2. `PIARS.update`: `ars_update` on the head theta only;
-3. the merge of the observation statistics the rollouts collected (ARS V2), in rollout order;
+2. `PIARS.update`: the ARS step on the head theta only (`ParameterSearch.step`);
+3. in the same step, the merge of the observation statistics the rollouts collected (ARS V2),
+   in rollout order;
 4. the recorded trajectories (``ars.record_fraction`` of the rollouts; 1 in the paper) into
    the replay buffer;
 5. ``pi.steps_per_iteration`` (2) PI gradient steps on phi and the auxiliary networks, on
@@ -26,8 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from piars.algos.ars import ars_update
-from piars.algos.ars_algorithm import env_spaces, search_network_config, training_metrics
+from piars.algos.ars_algorithm import env_spaces, search_network_config
 from piars.algos.interface import ARS_CURVE_LABELS, Counters, EvalEpisode, IterationResult
 from piars.algos.pi import PITrainer
 from piars.algos.search import ParameterSearch
@@ -94,17 +94,10 @@ class PIARS:
 
     def update(self, counters: Counters,
                collected: tuple[np.ndarray, list[RolloutResult]]) -> IterationResult:
-        search = self.search
         offsets, results = collected
-        # 2. the ARS step on the head
-        returns = np.array([r.ret for r in results]).reshape(-1, 2)  # (N, [+, -])
-        theta, stats = ars_update(search.theta, returns[:, 0], returns[:, 1], offsets,
-                                  search.noise, search.optimizer, search.top)
-        search.set_theta(theta)
-        # 3. the normaliser merge: the next rollouts and the PI batches below use it
-        search.merge_normalizer(results)
-        raw = np.array([r.raw_return for r in results])
-        metrics = training_metrics(raw, stats)
+        # 2. the ARS step on the head, 3. the normaliser merge: the next rollouts and the PI
+        # batches below use it
+        metrics = self.search.step(offsets, results)
         # 4. the replay insert, 5. the PI steps
         t0 = time.perf_counter()
         added = self.add_trajectories(results)

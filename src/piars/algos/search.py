@@ -3,8 +3,9 @@
 `ParameterSearch` holds what ARS, end-to-end ARS and PI-ARS share: the network, the flat view
 theta of the parameters ARS perturbs, the noise table, the observation normaliser (V2
 variants), the optimiser, and the backend the rollouts run on. It names an iteration's
-directions and environment seeds, sends the workers the current network, and runs the specs;
-the update itself is `piars.algos.ars.ars_update`, called by each algorithm.
+directions and environment seeds, sends the workers the current network, runs the specs, and
+takes the ARS step on their returns (`step`: `piars.algos.ars.ars_update` on theta, then the
+normaliser merge), the one update ARS, end-to-end ARS and PI-ARS all make.
 
 Every random draw comes from a stream derived from (seed, iteration): the directions of
 iteration i from (seed, DIRECTIONS, i), the environment of pair k from (seed, ENV, i, k), so a
@@ -20,7 +21,12 @@ from typing import Any
 import numpy as np
 from torch import nn
 
-from piars.algos.ars import make_optimizer, resolve_top_directions, uses_normalization
+from piars.algos.ars import (
+    ars_update,
+    make_optimizer,
+    resolve_top_directions,
+    uses_normalization,
+)
 from piars.algos.interface import EvalEpisode
 from piars.config import Config
 from piars.runtime.backends import Backend, make_backend
@@ -105,6 +111,20 @@ class ParameterSearch:
             b = self.config.backend
             self.backend = make_backend(b.name, self.worker_spec, b.workers, b.ray_address)
         return self.backend.run(self.broadcast(), specs)
+
+    def step(self, offsets: np.ndarray, results: Sequence[RolloutResult]) -> dict[str, float]:
+        """The ARS step on the rollouts of `training_specs` (pairs +, - in spec order): theta
+        moves along the top directions, then the rollouts' observation statistics join the
+        normaliser (V2), so the next rollouts use both. Returns the training metrics."""
+        returns = np.array([r.ret for r in results]).reshape(-1, 2)  # (N, [+, -])
+        theta, stats = ars_update(self.theta, returns[:, 0], returns[:, 1], offsets,
+                                  self.noise, self.optimizer, self.top)
+        self.set_theta(theta)
+        self.merge_normalizer(results)
+        raw = np.array([r.raw_return for r in results])
+        return {"return_mean": float(raw.mean()), "return_max": float(raw.max()),
+                "return_std": float(raw.std()), "return_used_std": stats.return_std,
+                "grad_norm": stats.grad_norm, "theta_norm": stats.theta_norm}
 
     def set_theta(self, theta: np.ndarray) -> None:
         self.theta = theta
