@@ -32,6 +32,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from piars.experiment.stats import mean_stderr, mean_stderr_scalar
+from piars.runtime.episodes import run_episode
+
 # env -> default budget in environment steps
 TASKS = {"Pendulum-v1": 10_000, "InvertedPendulum-v5": 10_000}
 EVAL_EPISODES = 10
@@ -40,15 +43,7 @@ EVAL_SEED = 10_000
 
 def evaluate(act, env_id: str) -> float:
     env = gym.make(env_id)
-    returns = []
-    for k in range(EVAL_EPISODES):
-        obs, _ = env.reset(seed=EVAL_SEED + k)
-        total, done = 0.0, False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(act(obs))
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
+    returns = [run_episode(env, act, EVAL_SEED + k).episode_return for k in range(EVAL_EPISODES)]
     env.close()
     return float(np.mean(returns))
 
@@ -121,10 +116,9 @@ def plot(results: list[dict], out: Path) -> None:
             grid = np.linspace(0, max(r["steps"] for r in runs), 50)
             curves = [np.interp(grid, r["episode_end_steps"], r["episode_returns"])
                       for r in runs if r["episode_returns"]]
-            mean = np.mean(curves, axis=0)
+            mean, sem = mean_stderr(curves)
             ax.plot(grid, mean, color=color, label=f"{side} ({len(curves)} seeds)")
             if len(curves) > 1:
-                sem = np.std(curves, axis=0) / np.sqrt(len(curves))
                 ax.fill_between(grid, mean - sem, mean + sem, color=color, alpha=0.2)
         ax.set_title(env_id)
         ax.set_xlabel("environment steps")
@@ -175,10 +169,9 @@ def main(argv: list[str] | None = None) -> int:
             runs = [r for r in results if r["env"] == env_id and r["side"] == side]
             if not runs:
                 continue
-            finals = [r["final_eval"] for r in runs]
-            sem = statistics.stdev(finals) / len(finals) ** 0.5 if len(finals) > 1 else 0.0
+            final_mean, final_se = mean_stderr_scalar([r["final_eval"] for r in runs])
             print(f"| {env_id} | {runs[0]['steps']} | {side} | {len(runs)} | "
-                  f"{statistics.mean(finals):.1f} +- {sem:.1f} | "
+                  f"{final_mean:.1f} +- {final_se:.1f} | "
                   f"{statistics.mean(r['last10_train'] for r in runs):.1f} | "
                   f"{statistics.mean(r['wall_s'] for r in runs):.0f} |")
     if args.plot is not None:

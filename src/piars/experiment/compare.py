@@ -27,6 +27,7 @@ from matplotlib.figure import Figure
 
 from piars.errors import ConfigError
 from piars.experiment.logger import read_metrics
+from piars.experiment.stats import mean_stderr
 
 GRID_POINTS = 200
 # --metric name -> (axis label, the summary's keys of its mean and standard-error curves)
@@ -76,14 +77,6 @@ def read_run_curve(run_dir: Path, group_by: str = "algo") -> RunCurve:
                              dtype=float))
 
 
-def _mean_stderr(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and standard error over the runs (axis 0)."""
-    n = values.shape[0]
-    mean = values.mean(axis=0)
-    se = values.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.zeros_like(mean)
-    return mean, se
-
-
 def aggregate(curves: list[RunCurve]) -> dict[str, dict[str, list[float] | int]]:
     """Per group: grid of episodes, mean, standard error and the number of runs."""
     groups: dict[str, list[RunCurve]] = {}
@@ -96,11 +89,11 @@ def aggregate(curves: list[RunCurve]) -> dict[str, dict[str, list[float] | int]]
         grid = np.linspace(start, stop, GRID_POINTS) if stop > start else np.array([stop])
         # latest evaluation at or before each grid point
         latest = [np.searchsorted(c.episodes, grid, side="right") - 1 for c in members]
-        mean, se = _mean_stderr(np.stack([c.returns[i] for c, i in zip(members, latest,
+        mean, se = mean_stderr(np.stack([c.returns[i] for c, i in zip(members, latest,
                                                                             strict=True)]))
-        success, success_se = _mean_stderr(np.stack([c.successes[i] for c, i in
+        success, success_se = mean_stderr(np.stack([c.successes[i] for c, i in
                                                      zip(members, latest, strict=True)]))
-        distance, distance_se = _mean_stderr(np.stack([c.distances_m[i] for c, i in
+        distance, distance_se = mean_stderr(np.stack([c.distances_m[i] for c, i in
                                                        zip(members, latest, strict=True)]))
         out[name] = {"episodes": grid.tolist(), "mean": mean.tolist(), "stderr": se.tolist(),
                      "runs": len(members), "final_mean": float(mean[-1]),
