@@ -5,7 +5,7 @@
         --root runs/campaign --figures docs/figures --json docs/results/campaign.json
 
 Steps, each resumable and each skipped when its output is already there:
-1. Training: every (algorithm, seed) with `benchmarks/piars_vs_ars.py`'s `run_one` (the quick
+1. Training: every (algorithm, seed) with `piars.experiment.campaign.run_one` (the quick
    presets, the serial backend, one process per lane). Every at most 250 training episodes the
    unperturbed policy is evaluated on the same `--eval-episodes` courses of `--eval-seed` for
    every run, at the task's full time limit (`eval.max_episode_steps`), so a curve can show a
@@ -37,20 +37,25 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-BENCHMARKS = Path(__file__).resolve().parent
-sys.path.insert(0, str(BENCHMARKS))
-
-from piars.runtime.threads import limit_threads  # noqa: E402
+from piars.runtime.threads import limit_threads
 
 limit_threads()
 
 import numpy as np  # noqa: E402
 
-import piars_vs_ars  # noqa: E402
 from piars.config import read_yaml  # noqa: E402
 from piars.envs.oracle import SteppingStoneOracle  # noqa: E402
+from piars.experiment.campaign import (  # noqa: E402
+    RunSettings,
+    core_hours,
+    curves_report,
+    markdown_report,
+    run_one,
+    status_lines,
+)
 from piars.experiment.evaluate import episode_seeds, evaluate_run  # noqa: E402
 from piars.experiment.logger import read_metrics  # noqa: E402
+from piars.experiment.stats import mean_stderr_scalar  # noqa: E402
 from piars.runtime.episodes import run_episode  # noqa: E402
 from piars.runtime.noise import STREAM_ENV, STREAM_EVAL, derive_seed  # noqa: E402
 from piars.runtime.rollout import make_env  # noqa: E402
@@ -147,141 +152,6 @@ def _last_iteration(run_dir: Path) -> int:
     return int(read_metrics(run_dir / "metrics.csv")[-1]["iteration"])
 
 
-def core_hours(run_dir: Path) -> float:
-    """Training wall time of one single-process run (one core), from its metrics."""
-    return float(read_metrics(run_dir / "metrics.csv")[-1]["wall_s"]) / 3600.0
-
-
-def _mean_se(values: list[float]) -> tuple[float, float]:
-    se = statistics.stdev(values) / math.sqrt(len(values)) if len(values) > 1 else math.nan
-    return statistics.mean(values), se
-
-
-def print_status(args: argparse.Namespace) -> int:
-    """Per run folder of --task under --root: episodes against --episodes, training hours,
-    the pace and what is left at that pace, the latest and the best evaluation."""
-    runs = sorted(args.root.glob(f"{args.task}-*-s*/metrics.csv"))
-    if not runs:
-        print(f"no runs of {args.task} under {args.root}")
-        return 0
-    for path in runs:
-        rows = read_metrics(path)
-        last = rows[-1]
-        evals = [r for r in rows if math.isfinite(r.get("eval_return_mean", math.nan))]
-        episodes, wall_h = int(last["episodes"]), float(last["wall_s"]) / 3600.0
-        left_h = (args.episodes - episodes) * wall_h / episodes if episodes else math.nan
-        line = (f"{path.parent.name}: {episodes}/{args.episodes} episodes, {wall_h:.2f} h, "
-                f"{episodes / wall_h if wall_h else math.nan:.0f} episodes/h, "
-                f"{max(left_h, 0.0):.2f} h left at this pace")
-        if evals:
-            e = evals[-1]
-            best = max(evals, key=lambda r: r["eval_distance_mean_m"])
-            line += (f"; eval at {int(e['episodes'])}: distance {e['eval_distance_mean_m']:.2f} m"
-                     f", success {e['eval_success_rate']:.2f}; best distance "
-                     f"{best['eval_distance_mean_m']:.2f} m at {int(best['episodes'])}")
-        print(line)
-    return 0
-
-
-def curve_summary(run_dir: Path) -> dict:
-    """What one run's training-time evaluation curve (mean distance on the fixed courses) does:
-    its start, the mean over the second half of the budget and over the last three
-    evaluations, and least-squares slopes (m per 1,000 training episodes) over the whole curve
-    and over its second half."""
-    rows = [r for r in read_metrics(run_dir / "metrics.csv")
-            if math.isfinite(r.get("eval_distance_mean_m", math.nan))]
-    episodes = np.array([r["episodes"] for r in rows], dtype=float)
-    distance = np.array([r["eval_distance_mean_m"] for r in rows], dtype=float)
-    late = episodes >= episodes[-1] / 2
-    return {"evaluations": len(rows), "start_m": float(distance[0]),
-            "second_half_mean_m": float(distance[late].mean()),
-            "last3_mean_m": float(distance[-3:].mean()),
-            "slope_m_per_1k": float(np.polyfit(episodes / 1000.0, distance, 1)[0]),
-            "second_half_slope_m_per_1k": float(
-                np.polyfit(episodes[late] / 1000.0, distance[late], 1)[0])}
-
-
-def curves_report(root: Path, task: str) -> str:
-    """Markdown: `curve_summary` of every run of `task` under `root`, and per algorithm the
-    mean +- standard error over seeds of the rise above the start and of the slopes."""
-    runs = sorted(d for d in root.glob(f"{task}-*-s*") if (d / "metrics.csv").is_file())
-    if not runs:
-        return f"no runs of {task} under {root}\n"
-    out = [f"**{task}**, training-time evaluations (mean distance, m, on the fixed courses)", "",
-           "| run | evaluations | start | second-half mean | last 3 | slope per 1k episodes "
-           "| second-half slope |", "|---|---|---|---|---|---|---|"]
-    by_algo: dict[str, list[dict]] = {}
-    by_run: dict[tuple[str, str], dict] = {}
-    for run in runs:
-        c = curve_summary(run)
-        algo, seed = run.name.split("-")[1].removesuffix("_quick"), run.name.rsplit("-s", 1)[1]
-        by_algo.setdefault(algo, []).append(c)
-        by_run[algo, seed] = c
-        out.append(f"| {run.name} | {c['evaluations']} | {c['start_m']:.3f} | "
-                   f"{c['second_half_mean_m']:.3f} | {c['last3_mean_m']:.3f} | "
-                   f"{c['slope_m_per_1k']:+.3f} | {c['second_half_slope_m_per_1k']:+.3f} |")
-    out.append("")
-    for algo, curves in by_algo.items():
-        parts = []
-        for label, values in (
-                ("second-half mean - start", [c["second_half_mean_m"] - c["start_m"]
-                                              for c in curves]),
-                ("last 3 - start", [c["last3_mean_m"] - c["start_m"] for c in curves]),
-                ("slope", [c["slope_m_per_1k"] for c in curves]),
-                ("second-half slope", [c["second_half_slope_m_per_1k"] for c in curves])):
-            mean, se = _mean_se(values)
-            parts.append(f"{label} {mean:+.3f} +- {se:.3f}")
-        out.append(f"- {algo} ({len(curves)} seeds): " + "; ".join(parts))
-    seeds = sorted(s for a, s in by_run if a == "piars" and ("ars_e2e", s) in by_run)
-    if len(seeds) >= 2:
-        key = "second_half_mean_m"
-        diffs = [by_run["piars", s][key] - by_run["ars_e2e", s][key] for s in seeds]
-        mean, se = _mean_se(diffs)
-        out.append(f"- PI-ARS minus ARS, second-half mean, seed by seed (seeds "
-                   f"{', '.join(seeds)}): " + ", ".join(f"{d:+.3f}" for d in diffs)
-                   + f"; {mean:+.3f} +- {se:.3f}")
-    return "\n".join(out) + "\n"
-
-
-def _terminations(counts: dict[str, int]) -> str:
-    """"reason n, ..." from the most frequent down (ties in the order the evaluation met them)."""
-    return ", ".join(f"{reason} {n}" for reason, n in sorted(counts.items(), key=lambda kv: -kv[1]))
-
-
-def markdown_report(data: dict) -> str:
-    """The campaign's results (the --json file) as Markdown, per task: every run's final policy
-    on the final courses, the oracle's and action 0's figures there, and PI-ARS minus ARS seed
-    by seed."""
-    out = []
-    for task in sorted({r["task"] for r in data.get("runs", [])}):
-        runs = sorted((r for r in data["runs"] if r["task"] == task),
-                      key=lambda r: (r["algo"] != "piars", r["seed"]))
-        first = runs[0]
-        out += [f"**{task}**: {first['directions']} directions, top {first['top']}, step size "
-                f"{first['step_size']}, noise {first['noise_std']}; final policies on "
-                f"{data['settings'][task]['final_episodes']} courses never trained on", "",
-                "| algo | seed | training episodes | final distance, m | final success rate "
-                "| core-hours | final terminations |", "|---|---|---|---|---|---|---|"]
-        out += [f"| {r['algo']} | {r['seed']} | {r['episodes']} | {r['final_distance_m']:.3f} "
-                f"| {r['final_success_rate']:.2f} | {r['core_hours']:.2f} | "
-                f"{_terminations(r.get('final_termination_counts', {}))} |" for r in runs]
-        for name, ref in data.get("references", {}).get(task, {}).items():
-            final = ref["final"]
-            out.append(f"| {name} | | | {final['distance_mean_m']:.3f} | "
-                       f"{final['success_rate']:.2f} | | |")
-        by = {(r["algo"], r["seed"]): r for r in runs}
-        for paired in (p for p in data.get("paired", []) if p["task"] == task):
-            per_seed = ", ".join(
-                f"{by['piars', s]['final_distance_m'] - by['ars_e2e', s]['final_distance_m']:+.3f}"
-                for s in paired["seeds"])
-            out += ["", f"PI-ARS minus ARS over seeds {paired['seeds']}: distance "
-                    f"{paired['distance_diff_mean']:+.3f} +- {paired['distance_diff_se']:.3f} m "
-                    f"(s.e.; per seed {per_seed}), success rate "
-                    f"{paired['success_diff_mean']:+.3f} +- {paired['success_diff_se']:.3f}."]
-        out.append("")
-    return "\n".join(out) + ("\n" if out else "")
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--task", default="UnevenSteppingStones")
@@ -311,7 +181,8 @@ def main(argv: list[str] | None = None) -> int:
                         "(start, second-half mean, slopes) and stop")
     args = p.parse_args(argv)
     if args.status:
-        return print_status(args)
+        print("\n".join(status_lines(args.root, args.task, args.episodes)))
+        return 0
     if args.report:
         print(markdown_report(json.loads(args.json.read_text())), end="")
         return 0
@@ -324,16 +195,15 @@ def main(argv: list[str] | None = None) -> int:
     horizon = horizon_steps(args.task)
     control_dt_s = 0.05  # the tasks' policy step
     every = max(1, MAX_EPISODES_BETWEEN_EVALUATIONS // (2 * args.directions))
-    train_args = argparse.Namespace(
-        directions=args.directions, top=args.top, eval_every=every,
+    settings = RunSettings(
+        directions=args.directions, top=args.top, episodes=args.episodes, eval_every=every,
         eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, step_size=args.step_size,
-        noise_std=args.noise_std, episodes=args.episodes,
-        extra_overrides=[f"eval.max_episode_steps={horizon}", f"env.kwargs.engine={args.engine}"])
+        noise_std=args.noise_std,
+        extra_overrides=(f"eval.max_episode_steps={horizon}", f"env.kwargs.engine={args.engine}"))
     jobs = [(args.task, algo, seed) for seed in args.seeds for algo in args.algos]
     start = time.perf_counter()
     with ThreadPoolExecutor(max_workers=args.lanes) as pool:
-        run_dirs = list(pool.map(lambda job: piars_vs_ars.run_one(args.root, *job, train_args),
-                                 jobs))
+        run_dirs = list(pool.map(lambda job: run_one(args.root, *job, settings), jobs))
     print(f"training done in {time.perf_counter() - start:.0f} s", flush=True)
     if args.train_only:
         return 0
@@ -377,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
                   for s in seeds]
         diff_s = [by["piars", s]["final_success_rate"] - by["ars_e2e", s]["final_success_rate"]
                   for s in seeds]
-        (dm, dse), (sm, sse) = _mean_se(diff_d), _mean_se(diff_s)
+        (dm, dse), (sm, sse) = mean_stderr_scalar(diff_d), mean_stderr_scalar(diff_s)
         paired.append({"task": args.task, "distance_diff_mean": dm, "distance_diff_se": dse,
                        "success_diff_mean": sm, "success_diff_se": sse, "seeds": seeds})
         print(f"PAIRED task={args.task} piars-ars_e2e distance={dm:+.3f} +- {dse:.3f} m "

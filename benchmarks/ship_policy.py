@@ -3,9 +3,9 @@
     OPENBLAS_NUM_THREADS=1 python benchmarks/ship_policy.py --task UnevenSteppingStones \
         --root runs/campaign --json docs/results/campaign.json --check-episodes 5
 
-1. The best run: among the task's PI-ARS runs in the `--json` file (written by
-   `benchmarks/campaign.py`), the one with the highest final success rate, then the longest
-   final distance, on the campaign's final courses.
+1. The best run (`piars.experiment.campaign.best_run`): among the task's PI-ARS runs in the
+   `--json` file (written by `benchmarks/campaign.py`), the one with the highest final success
+   rate, then the longest final distance, on the campaign's final courses.
 2. Its latest policy goes into `piars/pretrained/<name>` (`piars.experiment.pretrained`), with
    its campaign figures in `policy.json`.
 3. The check: the shipped policy, loaded from the package as `piars eval --pretrained` loads
@@ -28,7 +28,7 @@ from piars.runtime.threads import limit_threads
 
 limit_threads()
 
-from piars.errors import ConfigError  # noqa: E402
+from piars.experiment.campaign import best_run  # noqa: E402
 from piars.experiment.evaluate import evaluate_run  # noqa: E402
 from piars.experiment.pretrained import (  # noqa: E402
     package_policy,
@@ -36,15 +36,6 @@ from piars.experiment.pretrained import (  # noqa: E402
     pretrained_name,
     pretrained_run_dir,
 )
-
-
-def best_run(data: dict, task: str, algo: str = "piars") -> dict:
-    """The run with the highest final success rate, then the longest final distance."""
-    runs = [r for r in data.get("runs", []) if r["task"] == task and r["algo"] == algo]
-    if not runs:
-        raise ConfigError(f"--task {task!r}: no {algo} run in the campaign file (tasks there: "
-                          f"{', '.join(sorted({r['task'] for r in data.get('runs', [])}))})")
-    return max(runs, key=lambda r: (r["final_success_rate"], r["final_distance_m"]))
 
 
 def main(argv: list[str] | None = None) -> int:

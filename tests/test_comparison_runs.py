@@ -1,53 +1,42 @@
-"""The comparison scripts reuse and resume their run folders (benchmarks/piars_vs_ars.py, which
-benchmarks/campaign.py drives)."""
+"""The comparison's run folders are reused and resumed, and its reports read them
+(`piars.experiment.campaign`, which benchmarks/piars_vs_ars.py and benchmarks/campaign.py run)."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 from piars.config import load_config, to_dict
-
-
-def _script(name: str):
-    spec = importlib.util.spec_from_file_location(
-        name, Path(__file__).parents[1] / "benchmarks" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from piars.experiment.campaign import config_differences, markdown_report, status_lines
 
 
 def test_a_run_started_by_the_comparison_can_be_resumed_by_it():
     """`run_one` starts `piars train` with the settings plus a budget and the backend; the
     description in config.yaml then names those too, and must not read as another setting."""
-    module = _script("piars_vs_ars")
     settings = ["seed=0", "env.id=piars/UnevenSteppingStones-v0", "ars.num_directions=16",
                 "ars.top_directions=8", "ars.step_size=0.02"]
     written = to_dict(load_config("piars_quick", overrides=[
         *settings, "train.max_episodes=5000", "backend.name=serial", "train.progress=false"]))
     asked = to_dict(load_config("piars_quick", overrides=settings))
     assert written["description"] != asked["description"]
-    assert module._differences(written, asked) == []
+    assert config_differences(written, asked) == []
     other = to_dict(load_config("piars_quick", overrides=[*settings[:-1], "ars.step_size=0.01"]))
-    assert module._differences(written, other) == ["ars.step_size=0.02 (asked 0.01)"]
+    assert config_differences(written, other) == ["ars.step_size=0.02 (asked 0.01)"]
 
 
-def test_campaign_status_reads_progress_and_evaluations_from_the_run_folders(tmp_path, capsys):
-    module = _script("campaign")
+def test_campaign_status_reads_progress_and_evaluations_from_the_run_folders(tmp_path):
     run = tmp_path / "UnevenSteppingStones-piars_quick-s0"
     run.mkdir()
     (run / "metrics.csv").write_text(
         "iteration,episodes,eval_return_mean,eval_distance_mean_m,eval_success_rate,wall_s\n"
         "0,0,0.8,0.8,0.0,0\n1,1000,,,,1800\n2,2000,1.5,1.6,0.1,3600\n3,2500,1.2,1.3,0.0,4500\n")
-    assert module.main(["--status", "--root", str(tmp_path), "--episodes", "5000"]) == 0
-    out = capsys.readouterr().out
-    assert out.startswith("UnevenSteppingStones-piars_quick-s0: 2500/5000 episodes, 1.25 h, "
+    (line,) = status_lines(tmp_path, "UnevenSteppingStones", 5000)
+    assert line.startswith("UnevenSteppingStones-piars_quick-s0: 2500/5000 episodes, 1.25 h, "
                           "2000 episodes/h, 1.25 h left at this pace")
-    assert "eval at 2500: distance 1.30 m, success 0.00; best distance 1.60 m at 2000" in out
+    assert line.endswith("eval at 2500: distance 1.30 m, success 0.00; "
+                         "best distance 1.60 m at 2000")
+    assert status_lines(tmp_path, "IndoorNavigation", 5000) == [
+        f"no runs of IndoorNavigation under {tmp_path}"]
 
 
 def test_campaign_report_tables_every_run_the_references_and_the_paired_difference():
-    module = _script("campaign")
 
     def run(algo, seed, distance, success):
         return {"task": "T", "algo": algo, "seed": seed, "episodes": 5000, "directions": 16,
@@ -62,7 +51,7 @@ def test_campaign_report_tables_every_run_the_references_and_the_paired_differen
             "references": {"T": {"oracle": {"final": {"distance_mean_m": 9.6,
                                                       "success_rate": 1.0}}}},
             "settings": {"T": {"final_episodes": 50}}}
-    lines = module.markdown_report(data).splitlines()
+    lines = markdown_report(data).splitlines()
     assert lines[0].startswith("**T**: 16 directions, top 8, step size 0.02, noise 0.02; "
                                "final policies on 50 courses")
     rows = [line for line in lines if line.startswith("| ") and "---" not in line][1:]

@@ -1,15 +1,15 @@
 """The policy shipped for uneven stepping stones is the campaign's best PI-ARS stones run, and it
 does on its check courses what docs/results/campaign.json says it did when it was shipped
-(`benchmarks/ship_policy.py`)."""
+(`benchmarks/ship_policy.py`, which picks it with `piars.experiment.campaign.best_run`)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
+from piars.experiment.campaign import best_run
 from piars.experiment.evaluate import evaluate_run
 from piars.experiment.pretrained import (
     available,
@@ -24,18 +24,10 @@ TASK = "UnevenSteppingStones"
 NAME = "uneven_stepping_stones"
 
 
-def _ship_policy_module():
-    spec = importlib.util.spec_from_file_location("ship_policy",
-                                                  ROOT / "benchmarks" / "ship_policy.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_the_shipped_policy_is_the_campaigns_best_stones_run():
     assert NAME in available()
     info = metadata(NAME)
-    best = _ship_policy_module().best_run(CAMPAIGN, TASK)
+    best = best_run(CAMPAIGN, TASK)
     assert info["source_run"] == best["run_dir"] == CAMPAIGN["shipped"][TASK]["source_run"]
     assert info["final_distance_m"] == pytest.approx(best["final_distance_m"])
     assert info["final_success_rate"] == pytest.approx(best["final_success_rate"])

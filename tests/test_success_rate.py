@@ -1,9 +1,7 @@
 """Success rates beside returns: rollouts, training-time evaluations, the comparison tables."""
 
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -11,6 +9,7 @@ import pytest
 import yaml
 
 from piars.config import load_config
+from piars.experiment.campaign import run_statistics, summary_rows
 from piars.experiment.compare import aggregate, read_run_curve
 from piars.experiment.evaluate import episode_seeds, evaluate_run
 from piars.experiment.logger import read_metrics
@@ -116,18 +115,14 @@ def test_comparison_reports_the_success_rate_per_group(tmp_path):
 
 
 def test_piars_vs_ars_table_shows_success_rates(tmp_path):
-    spec = importlib.util.spec_from_file_location(
-        "piars_vs_ars", Path(__file__).parents[1] / "benchmarks" / "piars_vs_ars.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
     stats = {"piars": {}}
     for seed, final_success in ((0, 0.2), (1, 0.6)):
         run = _fake_run(tmp_path / f"s{seed}", "piars", [0, 50, 100, 150],
                         [0.0, 1.0, 2.0, 3.0], [0.0, 0.0, 0.4, final_success])
-        stats["piars"][seed] = module.run_statistics(run, 150)
-    (row,) = module.summary_rows(stats, 150)
+        stats["piars"][seed] = run_statistics(run, 150)
+    (row,) = summary_rows(stats, 150)
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[5] == "0 % +- 0" and cells[6] == "40 % +- 20"  # first and final success
     old = _fake_run(tmp_path / "old", "piars", [0, 150], [0.0, 1.0])
-    (row,) = module.summary_rows({"piars": {0: module.run_statistics(old, 150)}}, 150)
+    (row,) = summary_rows({"piars": {0: run_statistics(old, 150)}}, 150)
     assert "n/a" in row

@@ -25,7 +25,7 @@ from piars.errors import ConfigError
 from piars.experiment.cli_flags import add_backend_flags, flag_overrides
 from piars.experiment.pretrained import available, pretrained_name, pretrained_run_dir
 from piars.experiment.render import render_run
-from piars.experiment.runner import train_run_folder
+from piars.experiment.runner import RESUMABLE_PREFIXES, train_run_folder
 from piars.plugins import load_attribute
 
 SUBCOMMANDS: list[str] = [
@@ -38,10 +38,6 @@ SUBCOMMANDS: list[str] = [
     "piars.experiment.sweep:register_sweep",
     "piars.experiment.compare:register_plot",
 ]
-
-# Fields that may change when a run is resumed: budgets and where it runs, nothing that
-# changes what an iteration computes.
-RESUMABLE_PREFIXES = ("train.", "backend.")
 
 DEMO_RUN_DIR = Path("runs/demo")
 DEMO_PRESET = "piars_demo"

@@ -40,6 +40,10 @@ from piars.runtime.backends import Backend
 from piars.runtime.noise import STREAM_EVAL, derive_seed
 from piars.runtime.rollout import success_rate
 
+# Fields that may change when a run is resumed: budgets and where it runs, nothing that
+# changes what an iteration computes.
+RESUMABLE_PREFIXES = ("train.", "backend.")
+
 # a full disk, a full quota, a file-size limit: the run stops with one line, exit code 1
 DISK_FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
