@@ -1,4 +1,4 @@
-"""Learning check on the synthetic moving-bar task of tests/test_piars.py (seconds, not hours).
+"""Learning check on the synthetic moving-bar task (`piars.experiment.moving_bar`), in seconds.
 
 Two 8x10 depth images show a bar moving one pixel per step; the reward is highest when the
 first action tracks the bar's column, so the policy must read the images. 12-step episodes,
@@ -11,15 +11,12 @@ Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/piars_moving_bar.py [--i
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from piars.experiment.moving_bar import MovingBarEnv, moving_bar_config
 from piars.experiment.runner import Runner
-from test_piars import MovingBarEnv, config
 
 
 def evaluate(algorithm, episodes: int = 50) -> float:
@@ -46,8 +43,8 @@ def main() -> None:
             ("end-to-end ARS", "ars_e2e", 0))
     for init in ("torch", "scaled"):
         for label, algo, pi_steps in runs:
-            cfg = config(algo=algo, iterations=args.iterations, horizon=12,
-                         steps_per_iteration=pi_steps)
+            cfg = moving_bar_config(algo=algo, iterations=args.iterations, horizon=12,
+                                    steps_per_iteration=pi_steps)
             cfg.policy.kwargs = dict(cfg.policy.kwargs, init=init)
             cfg.ars.num_directions = args.directions
             cfg.ars.top_directions = args.directions // 2

@@ -27,7 +27,6 @@ import gc
 import math
 import os
 import statistics
-import sys
 import tempfile
 import time
 import tracemalloc
@@ -39,9 +38,6 @@ from piars.config import load_config
 from piars.experiment.runner import Runner
 from piars.runtime.backends import PoolBackend, RayBackend
 from piars.runtime.noise import NoiseTable
-
-# the loopback cluster helper lives with the tests that use it
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 
 def _rss_mib() -> float:
@@ -81,7 +77,7 @@ def throughput(args: argparse.Namespace) -> None:
         return
     import ray
 
-    from loopback_cluster import LoopbackCluster
+    from piars.runtime.loopback_cluster import LoopbackCluster
 
     with LoopbackCluster(cpus_per_node=1) as cluster:
         cluster.start_head()

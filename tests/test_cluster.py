@@ -11,12 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from loopback_cluster import RAY_CLI, LoopbackCluster
 from piars import cli
 from piars.config import load_config
 from piars.experiment.checkpoint import latest_checkpoint, load_checkpoint
 from piars.experiment.runner import Runner
 from piars.runtime import backends
+from piars.runtime.loopback_cluster import RAY_CLI, LoopbackCluster
 
 pytestmark = pytest.mark.skipif(RAY_CLI is None, reason="the `ray` command-line tool is missing")
 

@@ -27,7 +27,6 @@ import numpy as np
 import pytest
 import torch
 
-from loopback_cluster import RAY_CLI, LoopbackCluster
 from piars import cli
 from piars.config import load_config
 from piars.experiment.checkpoint import (
@@ -39,6 +38,7 @@ from piars.experiment.checkpoint import (
 from piars.experiment.logger import read_metrics
 from piars.experiment.runner import Runner
 from piars.runtime.backends import PoolBackend, RayBackend
+from piars.runtime.loopback_cluster import RAY_CLI, LoopbackCluster
 
 OVERRIDES = [
     "algo=ars", "env.id=Pendulum-v1", "env.max_episode_steps=40", "policy.name=linear",

@@ -1,82 +1,19 @@
-"""PI-ARS and end-to-end ARS under the Runner: what each iteration changes, and exact resume."""
+"""PI-ARS and end-to-end ARS under the Runner: what each iteration changes, and exact resume.
 
-import gymnasium as gym
+Most runs are on the synthetic moving-bar task (`piars.experiment.moving_bar`)."""
+
 import numpy as np
 import pytest
 import torch
 
 from piars.algos.piars import PIARS
-from piars.config import (
-    ARSConfig,
-    BackendConfig,
-    Config,
-    EnvConfig,
-    EvalConfig,
-    PIConfig,
-    ReplayConfig,
-    TrainConfig,
-)
 from piars.config import PolicyConfig as EnginePolicyConfig
 from piars.errors import ConfigError
+from piars.experiment.moving_bar import moving_bar_config
 from piars.experiment.runner import Runner
 from piars.runtime.policies import policy_state
 
-ENV_ID = "piars_test/MovingBar-v0"
-H, W = 8, 10
-
-
-class MovingBarEnv(gym.Env):
-    """Two small depth cameras watch a bar that moves one pixel per step; the reward is
-    highest when the first action tracks the bar's column (so the images matter)."""
-
-    def __init__(self):
-        image = gym.spaces.Box(0.0, 3.0, (H, W), np.float32)
-        self.observation_space = gym.spaces.Dict({
-            "depth_front": image, "depth_rear": image,
-            "proprio": gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)})
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
-
-    def _obs(self):
-        front = np.ones((H, W), np.float32)
-        front[:, self.column] = 2.0
-        rear = np.ones((H, W), np.float32)
-        rear[self.column % H, :] = 2.0
-        proprio = np.array([self.speed, self.t / 10.0, 0.5], np.float32)
-        return {"depth_front": front, "depth_rear": rear, "proprio": proprio}
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.column = int(self.np_random.integers(0, W))
-        self.speed = float(self.np_random.choice([-1, 1]))
-        self.t = 0
-        return self._obs(), {}
-
-    def step(self, action):
-        target = 2.0 * self.column / (W - 1) - 1.0
-        reward = 1.0 - abs(float(action[0]) - target)
-        self.column = int(self.column + self.speed) % W
-        self.t += 1
-        return self._obs(), reward, False, False, {}
-
-
-if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point=MovingBarEnv)
-
-
-def config(algo="piars", iterations=3, record_fraction=1.0, env_id=ENV_ID, horizon=12, **pi):
-    pi_config = PIConfig(**{"batch_size": 16, "k": 3, **pi})
-    return Config(
-        algo=algo, seed=11,
-        env=EnvConfig(id=env_id, max_episode_steps=horizon),
-        policy=EnginePolicyConfig(name="visual", kwargs={"latent_dim": 16, "camera_features": 8,
-                                                          "head_hidden": [8, 8]}),
-        ars=ARSConfig(variant="V2-t", num_directions=3, top_directions=2, step_size=0.05,
-                      noise_std=0.05, noise_table_size=200_000, record_fraction=record_fraction),
-        eval=EvalConfig(every=100, episodes=0),
-        backend=BackendConfig(name="serial", workers=1),
-        train=TrainConfig(max_iterations=iterations, progress=False),
-        extra={"pi": pi_config, "replay": ReplayConfig(capacity_steps=500)},
-    )
+config = moving_bar_config
 
 
 def params(module):

@@ -1,10 +1,11 @@
-"""A Ray cluster of real nodes on this machine, for tests and benchmarks.
+"""A Ray cluster of real nodes on this machine: to try `--ray-address` without a cluster.
 
 `LoopbackCluster` runs ``ray start --head`` and ``ray start --address=...`` as separate
 processes, exactly as on a cluster, each node with its own CPUs and a custom resource
 (``piars_node<k>``) so that placement can be checked. Everything it starts lives under its own
 ``--temp-dir`` and ports, and `stop` kills only those processes (found through /proc), never
-other Ray instances on the machine (``ray stop`` would kill every one of them).
+other Ray instances on the machine (``ray stop`` would kill every one of them). The cluster
+tests, the fault tests and `benchmarks/scaling.py` run on it.
 """
 
 from __future__ import annotations
