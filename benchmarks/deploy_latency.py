@@ -5,8 +5,8 @@
 Frames: raw 640x480 renders of both simulated cameras with the sensor-noise model (about 1 % of
 pixels dropped at random plus edge dropout, so the holes are spread over the whole frame, as on a
 RealSense), recorded from the simulator (`piars.deploy.SimRobot`) on the easy stepping stones.
-Without --run-dir a one-iteration PI-ARS run is made in a temporary folder: the time does not
-depend on the weights. Printed, in ms per control step (both cameras and the network):
+Without --run-dir a `piars_tiny` run (one PI-ARS iteration) is made in a temporary folder: the
+time does not depend on the weights. Printed, in ms per control step (both cameras and the network):
 
 - exported, NS pipeline + module: `ExportedPolicy` (the training depth pipeline, NS
   in-painting and down-sampling, on the robot, then the TorchScript module on the 24x32
@@ -39,29 +39,10 @@ ENV_ID = "piars/EasySteppingStones-v0"
 
 
 def make_tiny_run(run_dir: Path) -> Path:
-    from piars.config import (
-        ARSConfig,
-        BackendConfig,
-        Config,
-        EnvConfig,
-        EvalConfig,
-        PIConfig,
-        PolicyConfig,
-        ReplayConfig,
-        TrainConfig,
-    )
+    from piars.config import load_config
     from piars.experiment.runner import Runner
 
-    cfg = Config(
-        algo="piars", seed=0,
-        env=EnvConfig(id=ENV_ID, kwargs={"time_limit_s": 1.0}, max_episode_steps=3),
-        policy=PolicyConfig(name="visual", kwargs={"init": "torch"}),
-        ars=ARSConfig(variant="V2-t", num_directions=1, top_directions=1,
-                      noise_table_size=300_000, record_fraction=1.0),
-        eval=EvalConfig(every=100, episodes=0), backend=BackendConfig(name="serial", workers=1),
-        train=TrainConfig(max_iterations=1, progress=False),
-        extra={"pi": PIConfig(batch_size=4, k=1), "replay": ReplayConfig(capacity_steps=50)})
-    with Runner(cfg, run_dir) as runner:
+    with Runner(load_config("piars_tiny", overrides=[f"env.id={ENV_ID}"]), run_dir) as runner:
         runner.train()
     return run_dir
 
@@ -85,7 +66,7 @@ def row(name: str, ms: np.ndarray) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--run-dir", help="a run folder (default: a fresh one-iteration run)")
+    parser.add_argument("--run-dir", help="a run folder (default: a fresh piars_tiny run)")
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--frames", type=int, default=6, help="distinct recorded readings")
     args = parser.parse_args(argv)

@@ -7,17 +7,7 @@ import pytest
 import yaml
 
 from piars.cli import main
-from piars.config import (
-    ARSConfig,
-    BackendConfig,
-    Config,
-    EnvConfig,
-    EvalConfig,
-    PIConfig,
-    PolicyConfig,
-    ReplayConfig,
-    TrainConfig,
-)
+from piars.config import load_config
 from piars.envs.rendering import chase_view, overhead_view, project_px
 from piars.experiment import pretrained
 from piars.experiment.evaluate import episode_seeds, evaluate_run
@@ -33,15 +23,8 @@ ENV_ID = "piars/EasySteppingStones-v0"
 def trained_run(tmp_path_factory):
     """(run folder, the engine's own unperturbed return for the first eval seed)."""
     run_dir = tmp_path_factory.mktemp("eval") / "run"
-    cfg = Config(
-        algo="piars", seed=4,
-        env=EnvConfig(id=ENV_ID, kwargs={"time_limit_s": 0.3}, max_episode_steps=4),
-        policy=PolicyConfig(name="visual", kwargs={"init": "torch"}),
-        ars=ARSConfig(variant="V2-t", num_directions=1, top_directions=1, step_size=0.05,
-                      noise_std=0.05, noise_table_size=300_000, record_fraction=1.0),
-        eval=EvalConfig(every=100, episodes=0), backend=BackendConfig(name="serial", workers=1),
-        train=TrainConfig(max_iterations=1, progress=False),
-        extra={"pi": PIConfig(batch_size=4, k=1), "replay": ReplayConfig(capacity_steps=50)})
+    cfg = load_config("piars_tiny", overrides=[
+        "seed=4", f"env.id={ENV_ID}", "env.kwargs.time_limit_s=0.3", "env.max_episode_steps=4"])
     with Runner(cfg, run_dir) as runner:
         runner.train()
         seed = episode_seeds(0, 1)[0]

@@ -11,17 +11,7 @@ import pytest
 import torch
 
 from piars.cli import main
-from piars.config import (
-    ARSConfig,
-    BackendConfig,
-    Config,
-    EnvConfig,
-    EvalConfig,
-    PIConfig,
-    PolicyConfig,
-    ReplayConfig,
-    TrainConfig,
-)
+from piars.config import load_config
 from piars.deploy import (
     ControlLoop,
     ExportedPolicy,
@@ -40,16 +30,8 @@ ENV_ID = "piars/EasySteppingStones-v0"
 
 
 def make_run(run_dir, env_id=ENV_ID):
-    cfg = Config(
-        algo="piars", seed=3,
-        env=EnvConfig(id=env_id, kwargs={"time_limit_s": 1.0}, max_episode_steps=3),
-        # PyTorch's initialisation: every layer random, so the images move the command.
-        policy=PolicyConfig(name="visual", kwargs={"init": "torch"}),
-        ars=ARSConfig(variant="V2-t", num_directions=1, top_directions=1, step_size=0.05,
-                      noise_std=0.05, noise_table_size=300_000, record_fraction=1.0),
-        eval=EvalConfig(every=100, episodes=0), backend=BackendConfig(name="serial", workers=1),
-        train=TrainConfig(max_iterations=1, progress=False),
-        extra={"pi": PIConfig(batch_size=4, k=1), "replay": ReplayConfig(capacity_steps=50)})
+    # the preset's PyTorch initialisation: every layer random, so the images move the command
+    cfg = load_config("piars_tiny", overrides=["seed=3", f"env.id={env_id}"])
     with Runner(cfg, run_dir) as runner:
         runner.train()
     return run_dir
