@@ -23,51 +23,15 @@ from piars.config import (
 )
 from piars.errors import ConfigError
 from piars.experiment.logger import read_metrics
+from piars.experiment.moving_bar import MovingBarEnv
 from piars.experiment.runner import Runner
 from piars.nets.policy import VisualPolicyConfig
 
 ENV_ID = "piars_test/SACBar-v0"
-H, W = 8, 10
-
-
-class BarEnv(gym.Env):
-    """Two small depth cameras see a bar; the reward is highest when the first action points at
-    the bar's column. Episodes end by termination after 6 steps when the bar starts at column
-    0, otherwise by the time limit (so both kinds of episode end appear)."""
-
-    def __init__(self):
-        image = gym.spaces.Box(0.0, 3.0, (H, W), np.float32)
-        self.observation_space = gym.spaces.Dict({
-            "depth_front": image, "depth_rear": image,
-            "proprio": gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)})
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
-
-    def _obs(self):
-        front = np.ones((H, W), np.float32)
-        front[:, self.column] = 2.0
-        rear = np.ones((H, W), np.float32)
-        rear[self.column % H, :] = 2.0
-        return {"depth_front": front, "depth_rear": rear,
-                "proprio": np.array([self.speed, self.t / 10.0, 0.5], np.float32)}
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.column = int(self.np_random.integers(0, W))
-        self.start = self.column
-        self.speed = float(self.np_random.choice([-1, 1]))
-        self.t = 0
-        return self._obs(), {}
-
-    def step(self, action):
-        target = 2.0 * self.column / (W - 1) - 1.0
-        reward = 1.0 - abs(float(action[0]) - target)
-        self.column = int(self.column + self.speed) % W
-        self.t += 1
-        return self._obs(), reward, self.start == 0 and self.t >= 6, False, {}
-
-
+# the moving bar, where an episode whose bar starts at column 0 terminates after 6 steps (the
+# others at the time limit), so both kinds of episode end appear
 if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point=BarEnv)
+    gym.register(id=ENV_ID, entry_point=MovingBarEnv, kwargs={"end_after_steps": 6})
 
 
 def bar_config(algo="pisac", iterations=3, **sac):
@@ -102,7 +66,7 @@ def fake_batch(agent, batch=6, k=3, seed=0):
 
 
 def make_agent(pi=True, **sac):
-    env = BarEnv()
+    env = MovingBarEnv(end_after_steps=6)
     shapes = {key: space.shape for key, space in env.observation_space.spaces.items()}
     return SACAgent(shapes, env.action_space, SACConfig(critic_hidden=[32, 32], **sac),
                     VisualPolicyConfig(latent_dim=16, camera_features=8),

@@ -4,7 +4,7 @@ Two 8x10 depth images show a bar that moves one pixel per step; the reward is hi
 first action tracks the bar's column (``1 - |a_0 - target|``), so a policy must read the
 images to score above what the best constant action gets (about 5.4 of 12 per episode).
 `moving_bar_config` is a small PI-ARS (or end-to-end ARS) run on it: a network of a few
-thousand parameters, 3 directions, the serial backend. The PI-ARS tests and
+thousand parameters, 3 directions, the serial backend. The PI-ARS and SAC tests and
 `benchmarks/piars_moving_bar.py` run it.
 """
 
@@ -33,9 +33,14 @@ H, W = 8, 10
 
 class MovingBarEnv(gym.Env):
     """Two small depth cameras watch a bar that moves one pixel per step; the reward is
-    highest when the first action tracks the bar's column (so the images matter)."""
+    highest when the first action tracks the bar's column (so the images matter).
 
-    def __init__(self) -> None:
+    Episodes never terminate, unless `end_after_steps` is given: then an episode whose bar
+    starts at column 0 terminates after that many steps (the others still end at the time
+    limit), so both kinds of episode end appear, as SAC's tests need."""
+
+    def __init__(self, end_after_steps: int | None = None) -> None:
+        self.end_after_steps = end_after_steps
         image = gym.spaces.Box(0.0, 3.0, (H, W), np.float32)
         self.observation_space = gym.spaces.Dict({
             "depth_front": image, "depth_rear": image,
@@ -54,6 +59,7 @@ class MovingBarEnv(gym.Env):
               options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict]:
         super().reset(seed=seed)
         self.column = int(self.np_random.integers(0, W))
+        self.start = self.column
         self.speed = float(self.np_random.choice([-1, 1]))
         self.t = 0
         return self._obs(), {}
@@ -63,7 +69,9 @@ class MovingBarEnv(gym.Env):
         reward = 1.0 - abs(float(action[0]) - target)
         self.column = int(self.column + self.speed) % W
         self.t += 1
-        return self._obs(), reward, False, False, {}
+        terminated = (self.end_after_steps is not None and self.start == 0
+                      and self.t >= self.end_after_steps)
+        return self._obs(), reward, terminated, False, {}
 
 
 # registered on import, so `moving_bar_config`'s env id resolves in this process (the serial
