@@ -21,6 +21,7 @@ import gymnasium as gym
 import yaml
 
 import piars.envs  # noqa: F401  (registers the piars environment ids that check_env_id knows)
+from piars.env_kwargs import check_env_kwargs
 from piars.errors import ConfigError
 from piars.nets.pi_heads import CRITICS as PI_CRITICS
 from piars.plugins import resolve
@@ -583,6 +584,7 @@ def validate(cfg: Config, check_env: bool = True) -> None:
             check()
     if check_env:
         check_env_id(cfg.env.id)
+        check_env_kwargs(cfg.env.id, cfg.env.kwargs)
 
 
 def _positive(name: str, value: float) -> None:

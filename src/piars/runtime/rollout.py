@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 import piars.envs  # noqa: F401  (registers the piars environment ids in this process)
+from piars.env_kwargs import episode_steps
 from piars.moments import Moments
 from piars.runtime.noise import STREAM_INIT, derive_seed, shared_noise_table
 from piars.runtime.normalizer import MomentsCollector, NormalizerSnapshot
@@ -110,7 +111,8 @@ def success_rate(flags: Sequence[bool | None]) -> float:
 
 
 def make_env(env_id: str, kwargs: Mapping[str, Any], max_episode_steps: int) -> gym.Env:
-    return gym.make(env_id, max_episode_steps=max_episode_steps, **dict(kwargs))
+    horizon = episode_steps(env_id, kwargs, max_episode_steps)
+    return gym.make(env_id, max_episode_steps=horizon, **dict(kwargs))
 
 
 def _stack(observations: Sequence[Observation]) -> np.ndarray | dict[str, np.ndarray]:
