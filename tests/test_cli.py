@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import pytest
+import yaml
 
 from piars.cli import build_parser, main
 from piars.experiment.logger import read_metrics
@@ -128,3 +129,27 @@ def test_print_config_prints_the_resolved_config_and_trains_nothing(preset, tmp_
     assert data["seed"] == 7 and data["backend"]["workers"] == 3
     assert out == dump_config(load_config(preset, overrides=["seed=7", "backend.workers=3"]))
     assert not (tmp_path / "runs").exists()
+
+
+def test_the_common_budgets_are_flags_that_set_their_config_keys(capsys):
+    assert main(["train", "--preset", "piars_quick", "--max-wall-s", "60", "--max-episodes", "7",
+                 "--max-iterations", "3", "--print-config"]) == 0
+    train = yaml.safe_load(capsys.readouterr().out)["train"]
+    assert (train["max_wall_s"], train["max_episodes"], train["max_iterations"]) == (60.0, 7, 3)
+
+
+def test_train_help_names_the_budgets_the_overrides_and_the_defaults(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "--max-wall-s S" in out and "--max-episodes N" in out
+    assert "Any config key can be overridden as key=value" in out
+    assert "1000 where it sets none" in out and "pool where it sets none" in out
+
+
+def test_an_unknown_option_is_reported_under_the_subcommand(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--preset", "piars_quick", "--frobnicate", "60"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: piars train" in err and "unrecognized argument: --frobnicate" in err

@@ -64,3 +64,13 @@ def test_license_file_is_the_apache_license():
     text = (ROOT / "LICENSE").read_text()
     assert "Apache License" in text and "Version 2.0, January 2004" in text
     assert "END OF TERMS AND CONDITIONS" in text
+
+
+def test_the_readme_install_reaches_the_index_that_serves_the_pinned_torch():
+    # torch==X+cpu is on PyTorch's CPU wheel index only; a quickstart without it cannot install
+    assert _pins()["torch"].local == "cpu"
+    readme = (ROOT / "README.md").read_text()
+    quickstart = readme[readme.index("## Quickstart"):]
+    first_install = quickstart.index("pip install -c constraints.txt")
+    index = quickstart.find("download.pytorch.org/whl/cpu")
+    assert 0 <= index < first_install, "the quickstart installs torch's CPU build without its index"

@@ -22,7 +22,13 @@ from piars.config import (
     validate,
 )
 from piars.errors import ConfigError
-from piars.experiment.cli_flags import add_backend_flags, flag_overrides
+from piars.experiment.cli_flags import (
+    OVERRIDES_EPILOG,
+    DefaultsHelpFormatter,
+    add_backend_flags,
+    add_budget_flags,
+    flag_overrides,
+)
 from piars.experiment.pretrained import available, pretrained_name, pretrained_run_dir
 from piars.experiment.render import render_run
 from piars.experiment.runner import train_run_folder
@@ -55,7 +61,8 @@ def register_train(subparsers: argparse._SubParsersAction) -> None:
         "train", help="train a policy: PI-ARS, end-to-end ARS, ARS, SAC or PI-SAC",
         description="Train from a preset or YAML file plus key=value overrides "
                     "(e.g. ars.num_directions=16, algo=piars|ars_e2e|ars|sac|pisac), or resume "
-                    "a run folder. `piars presets` lists the presets.")
+                    "a run folder. `piars presets` lists the presets.",
+        epilog=OVERRIDES_EPILOG)
     src = p.add_mutually_exclusive_group()
     src.add_argument("--preset", metavar="NAME",
                      help="a config in piars/configs (e.g. piars_quick; see `piars presets`)")
@@ -66,6 +73,7 @@ def register_train(subparsers: argparse._SubParsersAction) -> None:
                    help="run folder (default: runs/<preset>-<time>); must be new or empty")
     p.add_argument("--print-config", action="store_true",
                    help="print the resolved config as YAML and exit (trains nothing)")
+    add_budget_flags(p)
     add_backend_flags(p)
     p.set_defaults(func=cmd_train)
 
@@ -91,8 +99,10 @@ def register_demo(subparsers: argparse._SubParsersAction) -> None:
         "demo", help="PI-ARS on uneven stepping stones for a few minutes, written to runs/demo/",
         description="Train PI-ARS on piars/UnevenSteppingStones-v0 for about 7 minutes (preset "
                     "piars_demo), then film the final policy; the run folder is runs/demo/ (an "
-                    "older one is renamed, not deleted).")
+                    "older one is renamed, not deleted).",
+        epilog=OVERRIDES_EPILOG)
     p.add_argument("overrides", nargs="*", metavar="key=value", help="dotted config overrides")
+    add_budget_flags(p)
     add_backend_flags(p)
     p.set_defaults(func=cmd_demo)
 
@@ -183,6 +193,15 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for path in SUBCOMMANDS:
         load_attribute(path, "subcommand")(subparsers)
+    for sub in subparsers.choices.values():
+        sub.formatter_class = DefaultsHelpFormatter
+    return parser
+
+
+def _subcommand_parser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and name in action.choices:
+            return action.choices[name]
     return parser
 
 
@@ -194,7 +213,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if "=" in item and not item.startswith("-") and hasattr(args, "overrides"):
             args.overrides.append(item)
         else:
-            parser.error(f"unrecognized argument: {item}")
+            # reported under the subcommand's usage, whose options the user was writing
+            _subcommand_parser(parser, args.command).error(f"unrecognized argument: {item}")
     try:
         return int(args.func(args) or 0)
     except ConfigError as exc:

@@ -22,7 +22,7 @@ import numpy as np
 from piars.config import apply_overrides, load_config, parse_config, read_yaml, validate
 from piars.errors import ConfigError
 from piars.experiment.checkpoint import atomic_write_text
-from piars.experiment.cli_flags import add_backend_flags, flag_overrides
+from piars.experiment.cli_flags import add_backend_flags, add_budget_flags, flag_overrides
 from piars.experiment.runner import train_run_folder
 
 SWEEP_FILE = "sweep.json"
@@ -115,6 +115,7 @@ def register_sweep(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--trials", type=int, default=30, help="number of trials (paper: 30)")
     p.add_argument("--seed", type=int, default=0, help="seed of the per-trial draws")
     p.add_argument("--out", metavar="DIR", required=True, help="sweep folder")
+    add_budget_flags(p)
     add_backend_flags(p)
     p.set_defaults(func=cmd_sweep)
 
