@@ -153,3 +153,59 @@ def test_an_unknown_option_is_reported_under_the_subcommand(capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "usage: piars train" in err and "unrecognized argument: --frobnicate" in err
+
+
+def test_a_missing_backend_package_is_refused_before_the_run_folder_is_written(
+        tmp_path, capsys, monkeypatch):
+    import piars.experiment.runner as runner
+
+    monkeypatch.setattr(runner, "installed", lambda module: module != "ray")
+    run = tmp_path / "run"
+    args = ["train", "--preset", "halfcheetah_v2t", "--run-dir", str(run), *TINY]
+    assert main([*args, "--backend", "ray"]) == 2
+    assert "pip install 'piars[ray]'" in _error(capsys)
+    assert not run.exists()
+
+
+def test_a_folder_left_by_a_failed_start_is_started_again_by_a_rerun_or_a_resume(
+        tmp_path, capsys, monkeypatch):
+    import piars.experiment.runner as runner
+    import piars.extras as extras
+
+    # the backend's own import fails after the folder is written (the preflight let it by)
+    monkeypatch.setattr(runner, "preflight", lambda cfg: None)
+    monkeypatch.setattr(extras, "installed", lambda module: module != "ray")
+    run = tmp_path / "run"
+    args = ["train", "--preset", "halfcheetah_v2t", "--run-dir", str(run), *TINY,
+            "train.max_iterations=1"]
+    assert main([*args, "--backend", "ray"]) == 2
+    capsys.readouterr()
+    assert (run / "config.yaml").is_file() and not read_metrics(run / "metrics.csv")
+    assert runner.failed_start(run)
+    monkeypatch.undo()
+
+    assert main(args) == 0  # the same command, on the serial backend, takes the folder over
+    assert "starting it again" in capsys.readouterr().err
+    assert [r["iteration"] for r in read_metrics(run / "metrics.csv")] == [1]
+    assert not runner.failed_start(run)  # a run with rows and a checkpoint is not taken over
+    assert main(args) == 2
+    assert "already exists and is not empty" in _error(capsys)
+
+
+def test_resume_of_a_failed_start_starts_it_with_its_own_config(tmp_path, capsys):
+    import piars.experiment.runner as runner
+
+    run = tmp_path / "run"
+    assert main(["train", "--preset", "halfcheetah_v2t", "--run-dir", str(run), *TINY,
+                 "train.max_iterations=1"]) == 0
+    for path in (run / "checkpoints").iterdir():
+        path.unlink()
+    (run / "metrics.csv").write_text("")
+    (run / "learning_curve.png").unlink()
+    assert runner.failed_start(run)
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 0
+    assert [r["iteration"] for r in read_metrics(run / "metrics.csv")] == [1]
+    # a user's own file in the folder is never taken over
+    (run / "notes.txt").write_text("mine")
+    assert not runner.failed_start(run)

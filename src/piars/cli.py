@@ -31,7 +31,7 @@ from piars.experiment.cli_flags import (
 )
 from piars.experiment.pretrained import available, pretrained_name, pretrained_run_dir
 from piars.experiment.render import render_run
-from piars.experiment.runner import train_run_folder
+from piars.experiment.runner import failed_start, train_run_folder
 from piars.plugins import load_attribute
 
 SUBCOMMANDS: list[str] = [
@@ -108,6 +108,8 @@ def register_demo(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _check_new_run_dir(run_dir: Path) -> None:
+    if failed_start(run_dir):
+        return  # the failed start's config and empty metrics.csv: train_run_folder replaces them
     if run_dir.exists() and (not run_dir.is_dir() or any(run_dir.iterdir())):
         raise ConfigError(f"--run-dir {str(run_dir)!r} already exists and is not empty "
                           f"(allowed: a new or empty folder, or --resume {str(run_dir)!r})")

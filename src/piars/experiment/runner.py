@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import errno
 import math
+import shutil
 import signal
 import sys
 import time
@@ -33,15 +34,52 @@ from piars.experiment.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from piars.experiment.logger import RunLogger
+from piars.experiment.logger import RunLogger, read_metrics
 from piars.experiment.plots import plot_learning_curve
 from piars.experiment.progress import Budget, Progress
+from piars.extras import MissingExtraError, installed, missing_message
 from piars.runtime.backends import Backend
 from piars.runtime.noise import STREAM_EVAL, derive_seed
 from piars.runtime.rollout import success_rate
 
 # a full disk, a full quota, a file-size limit: the run stops with one line, exit code 1
 DISK_FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+# What `Runner.train` writes before its first iteration: a run that failed then leaves these only.
+START_FILES = ("config.yaml", "metrics.csv", "tensorboard", "checkpoints")
+
+
+def failed_start(run_dir: Path) -> bool:
+    """Whether `run_dir` holds only what a run that stopped before its first iteration left
+    (its config, a metrics.csv without rows, no checkpoint): nothing a new start would lose."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        return False
+    names = {p.name for p in run_dir.iterdir()}
+    if not names or not names <= set(START_FILES):
+        return False
+    if list_checkpoints(run_dir / "checkpoints") or read_metrics(run_dir / "metrics.csv"):
+        return False
+    checkpoints = run_dir / "checkpoints"
+    return not checkpoints.exists() or (checkpoints.is_dir() and not any(
+        not p.name.startswith(".") for p in checkpoints.iterdir()))  # (".tmp": a cut write)
+
+
+def clear_failed_start(run_dir: Path) -> None:
+    """Empty a `failed_start` folder, so the new start's TensorBoard holds its events only."""
+    for name in START_FILES:
+        path = Path(run_dir) / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+
+
+def preflight(cfg: Config) -> None:
+    """What can fail after the run folder is written, checked before it is: the backend's
+    package (the Ray backend starts with the first rollouts)."""
+    if cfg.backend.name == "ray" and not installed("ray"):
+        raise MissingExtraError(missing_message("backend.name=ray (--backend ray)", "ray", "ray"))
 
 
 @dataclass(frozen=True)
@@ -281,7 +319,14 @@ def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
 
 def train_run_folder(cfg: Config, run_dir: Path, resume: bool) -> int:
     """Train (or resume) the run in `run_dir`, reporting on the terminal; the exit code
-    (0 done, 130 interrupted, 1 disk full)."""
+    (0 done, 130 interrupted, 1 disk full). A folder that a failed start left (`failed_start`)
+    is started again, whether resumed or not."""
+    preflight(cfg)
+    if failed_start(run_dir):
+        print(f"{run_dir} holds a run that stopped before its first iteration: starting it "
+              f"again", file=sys.stderr)
+        clear_failed_start(run_dir)
+        resume = False
     with Runner(cfg, run_dir) as runner:
         if resume:
             start = runner.resume()
