@@ -77,3 +77,49 @@ def test_render_mode_human_says_why_not():
         gym.make("piars/FlatGround-v0", render_mode="human")
     with pytest.raises(ConfigError, match="render_mode"):
         make_flat_ground(render_mode="ansi")
+
+
+@pytest.mark.parametrize("engine", ["mujoco", "pybullet"])
+def test_render_mode_human_names_the_engine_in_use(engine):
+    with pytest.raises(ConfigError, match=rf"engine='{engine}'") as exc:
+        make_flat_ground(render_mode="human", engine=engine)
+    assert len(str(exc.value).splitlines()) == 1
+
+
+def test_render_without_a_render_mode_warns_as_gymnasium_envs_do():
+    env = gym.make("piars/FlatGround-v0", disable_env_checker=True)
+    try:
+        env.reset(seed=0)
+        with pytest.warns(UserWarning, match=r"without specifying any render mode.*"
+                                             r"piars/FlatGround-v0.*rgb_array"):
+            assert env.render() is None
+    finally:
+        env.close()
+
+
+def test_info_time_s_is_the_step_count_times_the_step():
+    env = make_flat_ground(time_limit_s=3.0, randomize_dynamics=False)
+    try:
+        _, info = env.reset(seed=0)
+        assert info["time_s"] == 0.0
+        for k in range(1, 61):
+            _, _, terminated, truncated, info = env.step(np.zeros(20))
+            # exactly the decimal time (a running sum reads 2.9699999999999807 at 2.97 s)
+            assert info["time_s"] == round(k * 0.05, 2), (k, info["time_s"])
+            if terminated or truncated:
+                break
+        assert k == 60 and info["termination_reason"] == "time_limit"
+    finally:
+        env.close()
+
+
+def test_pybullet_build_banner_stays_off_stdout():
+    import subprocess
+    import sys
+
+    code = ("import gymnasium as gym, piars\n"
+            "env = gym.make('piars/FlatGround-v0', engine='pybullet')\n"
+            "env.reset(seed=0)\nenv.close()\nprint('done')\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, check=True)
+    assert proc.stdout == "done\n"

@@ -133,9 +133,10 @@ class LocomotionEnv(gymnasium.Env):
         self.config = (config if config is not None else LocomotionEnvConfig()).for_engine(
             self.engine)
         if render_mode == "human":
-            raise ConfigError("render_mode='human' is not available: piars simulates headless "
-                              "(PyBullet DIRECT, no window); use render_mode='rgb_array' and show "
-                              "env.render()'s frames (e.g. gymnasium.wrappers.HumanRendering)")
+            raise ConfigError(f"render_mode='human' is not available: piars simulates headless "
+                              f"(engine={self.engine!r} renders offscreen, no window); use "
+                              f"render_mode='rgb_array' and show env.render()'s frames (e.g. "
+                              f"gymnasium.wrappers.HumanRendering)")
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
@@ -190,6 +191,7 @@ class LocomotionEnv(gymnasium.Env):
         self._start_xy = robot.base_position_world[:2].copy()
         self._previous_action = np.zeros(ACTION_DIM)
         self._time_s = 0.0
+        self._physics_steps = 0
         self._state = self._robot_state()
         self.task.reset(self._state, self.scene, rng)
         for cam in self.cameras:
@@ -276,6 +278,7 @@ class LocomotionEnv(gymnasium.Env):
             advanced = world.advance(chunk)
             ctrl.advance_clock(advanced)
             done += advanced
+            self._physics_steps += advanced
             self._time_s += advanced * dt
             self.scene.update(world, self._time_s)
             if advanced < chunk:
@@ -373,7 +376,9 @@ class LocomotionEnv(gymnasium.Env):
             "base_position": pos.copy(),
             "distance_travelled_m": float(np.linalg.norm(pos[:2] - self._start_xy)),
             "success": bool(self.task.success(state)),
-            "time_s": self._time_s,
+            # from the step count: the running sum that the scene and the time limit read
+            # drifts in the last digits (2.9699999999999807 for 2.97 s)
+            "time_s": round(self._physics_steps * self.config.physics.time_step_s, 9),
         }
 
     def robot_state(self) -> RobotState:
@@ -398,7 +403,15 @@ class LocomotionEnv(gymnasium.Env):
         return np.ascontiguousarray(rgb), mask
 
     def render(self):
-        if self.render_mode != "rgb_array" or self.robot is None:
+        if self.render_mode is None:
+            # as Gymnasium's own environments do: a None frame would otherwise pass unnoticed
+            env_id = self.spec.id if self.spec is not None else type(self).__name__
+            gymnasium.logger.warn(
+                "You are calling render method without specifying any render mode. You can "
+                f'specify the render_mode at initialization, e.g. gym.make("{env_id}", '
+                'render_mode="rgb_array")')
+            return None
+        if self.robot is None:
             return None
         cfg = self.config
         view = self.video_view()

@@ -17,10 +17,13 @@ would not).
 
 from __future__ import annotations
 
+import ctypes
 import math
+import os
+import sys
+import types
 
 import numpy as np
-import pybullet
 import pybullet_data
 
 from piars.envs.physics.settings import PhysicsSettings
@@ -28,6 +31,27 @@ from piars.envs.physics.world import DepthView, MotorCommand
 from piars.envs.robot.motor import NUM_MOTORS, MotorModel, MotorParams
 from piars.envs.sensors.cameras import linearise_depth_buffer, projection_matrix
 from piars.envs.terrains.layout import FRICTION, MOVING_MASS_KG, Box, TerrainLayout
+
+
+def _import_pybullet() -> types.ModuleType:
+    """``import pybullet`` with its build banner ("pybullet build time: ...", a C printf in
+    PyPI's wheels) sent to stderr: a command's stdout (tables, JSON, paths) stays its own."""
+    if "pybullet" in sys.modules:
+        return sys.modules["pybullet"]
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        import pybullet
+
+        ctypes.CDLL(None).fflush(None)  # the banner sits in C's stdout buffer until flushed
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+    return pybullet
+
+
+pybullet = _import_pybullet()
 
 URDF_PATH = "laikago/laikago_toes_zup.urdf"
 # Identical physics, low-poly visual meshes: 10x cheaper depth rendering.
