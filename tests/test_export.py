@@ -141,3 +141,28 @@ def test_export_of_a_frame_stack_policy_matches_on_odd_sized_frames(tmp_path):
     first = replay.sent_commands.copy()
     ControlLoop(replay, policy, realtime=False).run()
     np.testing.assert_array_equal(replay.sent_commands, first)
+
+
+def test_export_onnx_without_the_onnx_package_fails_naming_the_extra_and_writes_nothing(
+        run_dir, tmp_path, capsys, monkeypatch):
+    import piars.experiment.export as export
+
+    monkeypatch.setattr(export, "installed", lambda module: module != "onnx")
+    out = tmp_path / "policy.pt"
+    assert main(["export", str(run_dir), "--onnx", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pip install 'piars[onnx]'" in err[0]
+    assert not out.exists()
+
+
+def test_export_takes_a_shipped_policy_like_eval_and_render(tmp_path, capsys, monkeypatch):
+    from piars.experiment.pretrained import available
+
+    name = available()[0]
+    monkeypatch.chdir(tmp_path)
+    assert main(["export", "--pretrained", name]) == 0
+    assert f"to {name}.pt" in capsys.readouterr().out
+    _, meta = load_exported(tmp_path / f"{name}.pt")
+    assert meta["env_id"].startswith("piars/")
+    assert main(["export"]) == 2  # RUN_DIR or --pretrained: exactly one
+    assert "exactly one" in capsys.readouterr().err

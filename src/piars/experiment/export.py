@@ -35,8 +35,9 @@ import torch
 from torch import nn
 
 from piars.errors import ConfigError
+from piars.experiment.pretrained import resolve_run_dir
 from piars.experiment.run_folder import TrainedPolicy, load_trained_policy
-from piars.extras import installed, missing_message
+from piars.extras import MissingExtraError, installed, missing_message
 from piars.nets.encoder import GOAL_KEY, PROPRIO_KEY
 from piars.nets.policy import VisualPolicy
 
@@ -185,6 +186,9 @@ def export_policy(run_dir: Path | str, out: Path | str | None = None, onnx: bool
     Returns {"torchscript": path, "onnx": path or None, "onnx_error": message or None,
     "metadata": dict}.
     """
+    if onnx and not installed("onnx"):
+        # refused before anything is written: a TorchScript file alone is not what was asked
+        raise MissingExtraError(missing_message("--onnx", "onnx", "onnx"))
     trained = load_trained_policy(run_dir, checkpoint)
     module = build_deployable(trained)
     scripted = torch.jit.script(module)
@@ -249,7 +253,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Write RUN_DIR/export/policy.pt (or --out): depth frames after "
                     "piars.envs.depth.process_depth + raw proprio -> command, with the "
                     "normalisation and networks inside.")
-    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("run_dir", metavar="RUN_DIR", nargs="?")
+    p.add_argument("--pretrained", metavar="NAME", help="a policy shipped with piars instead "
+                   "of RUN_DIR (default --out: NAME.pt in the current folder)")
     p.add_argument("--out", metavar="PATH", help="output file (default RUN_DIR/export/policy.pt)")
     p.add_argument("--checkpoint", metavar="FILE", help="a checkpoint instead of the latest")
     p.add_argument("--onnx", action="store_true",
@@ -258,13 +264,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    result = export_policy(args.run_dir, args.out, onnx=args.onnx, checkpoint=args.checkpoint)
+    run_dir, shipped = resolve_run_dir(args.run_dir, args.pretrained)
+    # a shipped policy's folder is inside the installed package: never write there
+    out = args.out if args.out is not None or not shipped else f"{args.pretrained}.pt"
+    result = export_policy(run_dir, out, onnx=args.onnx, checkpoint=args.checkpoint)
     meta = result["metadata"]
     print(f"exported {meta['env_id']} policy (iteration {meta['iteration']}) to "
           f"{result['torchscript']}")
     if args.onnx:
-        if result["onnx"] is not None:
-            print(f"ONNX: {result['onnx']}")
-        else:
-            print(f"ONNX not written: {result['onnx_error']}", file=sys.stderr)
+        if result["onnx"] is None:
+            print(f"piars: error: ONNX not written: {result['onnx_error']}", file=sys.stderr)
+            return 1
+        print(f"ONNX: {result['onnx']}")
     return 0
