@@ -53,6 +53,7 @@ def test_the_spec_horizon_follows_a_shorter_time_limit():
     assert episode_steps(STONES, {"time_limit_s": 5.01}, 800) == 101  # the env's own last step
     assert episode_steps(STONES, {"time_limit_s": 60}, 800) == 800
     assert episode_steps("Pendulum-v1", {"time_limit_s": 5}, 200) == 200
+    assert episode_steps(STONES, {"time_limit_s": 5}, None) == 100  # None: the registry's 800
     env = make_env(STONES, {"time_limit_s": 5, "cameras": False}, 800)
     try:
         assert env.spec.max_episode_steps == 100

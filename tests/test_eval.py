@@ -170,3 +170,35 @@ def test_a_packaged_policy_acts_and_evaluates_like_its_run(trained_run, tmp_path
 def test_shipped_policy_names_follow_the_task_ids():
     assert pretrained_name("piars/UnevenSteppingStones-v0") == "uneven_stepping_stones"
     assert pretrained_name("piars/QuincuncialPiles-v0") == "quincuncial_piles"
+
+
+def test_eval_shows_a_progress_bar_on_stderr(trained_run, capsys):
+    run_dir, _ = trained_run
+    assert main(["eval", str(run_dir), "--episodes", "2"]) == 0
+    captured = capsys.readouterr()
+    assert "2/2" in captured.err and "episode" in captured.err
+    assert "2/2" not in captured.out  # the table alone on stdout
+    assert main(["eval", str(run_dir), "--episodes", "1", "--no-progress"]) == 0
+    assert "1/1" not in capsys.readouterr().err
+
+
+def test_render_films_several_episodes_into_one_video(trained_run, tmp_path):
+    import imageio.v2 as imageio
+
+    run_dir, _ = trained_run
+    one = imageio.mimread(render_run(run_dir, tmp_path / "one.gif", seconds=0.1))
+    assert main(["render", str(run_dir), "--seconds", "0.1", "--episodes", "3",
+                 "--out", str(tmp_path / "three.gif")]) == 0
+    three = imageio.mimread(tmp_path / "three.gif")
+    assert len(three) == 3 * len(one)
+
+
+def test_render_refuses_a_video_format_it_cannot_write_before_filming(trained_run, tmp_path,
+                                                                        capsys):
+    run_dir, _ = trained_run
+    assert main(["render", str(run_dir), "--out", str(tmp_path / "x.webm")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and ".webm" in err[0] and ".mp4, .gif" in err[0]
+    assert not (tmp_path / "x.webm").exists()
+    assert main(["render", str(run_dir), "--episodes", "0"]) == 2
+    assert "--episodes" in capsys.readouterr().err

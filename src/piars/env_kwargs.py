@@ -155,13 +155,16 @@ def check_env_kwargs(env_id: str, kwargs: Mapping[str, Any]) -> None:
             raise ConfigError(f"{field}={value!r} must be a positive number of seconds")
 
 
-def episode_steps(env_id: str, kwargs: Mapping[str, Any], max_episode_steps: int) -> int:
-    """The horizon to give gym.make: ``max_episode_steps``, or fewer when ``time_limit_s``
-    ends a piars episode sooner, so that ``env.spec.max_episode_steps`` is the episode's
-    length (the registry's value is the default time limit's)."""
+def episode_steps(env_id: str, kwargs: Mapping[str, Any],
+                  max_episode_steps: int | None) -> int | None:
+    """The horizon to give gym.make: ``max_episode_steps`` (None: the registry's), or fewer
+    when ``time_limit_s`` ends a piars episode sooner, so that ``env.spec.max_episode_steps``
+    is the episode's length (the registry's value is the default time limit's)."""
     time_limit_s = kwargs.get(TIME_LIMIT_KEY)
     if not env_id.startswith("piars/") or not isinstance(time_limit_s, int | float):
         return max_episode_steps
     # The env truncates at the first policy step whose time reaches the limit (within 1e-9 s).
     steps = max(1, math.ceil(time_limit_s / POLICY_DT_S - 1e-6))
-    return min(max_episode_steps, steps)
+    if max_episode_steps is None:
+        max_episode_steps = gym.spec(env_id).max_episode_steps
+    return steps if max_episode_steps is None else min(max_episode_steps, steps)

@@ -17,12 +17,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from piars.config import check_env_id
 from piars.errors import ConfigError
@@ -160,7 +162,9 @@ def run_episode(trained: TrainedPolicy, env: Any, seed: int) -> EpisodeResult:
 
 
 def evaluate_run(run_dir: Path | str, task: str | None = None, episodes: int = 10, seed: int = 0,
-                 time_limit_s: float | None = None, write: bool = True) -> EvalSummary:
+                 time_limit_s: float | None = None, write: bool = True,
+                 progress: bool = False) -> EvalSummary:
+    """`episodes` seeded episodes of RUN_DIR's policy; ``progress``: a bar on stderr."""
     if episodes < 1:
         raise ConfigError(f"--episodes: must be >= 1, got {episodes}")
     if task is not None:
@@ -171,7 +175,14 @@ def evaluate_run(run_dir: Path | str, task: str | None = None, episodes: int = 1
     t0 = time.perf_counter()
     try:
         check_compatible(trained, env, env_id)
-        results = [run_episode(trained, env, s) for s in episode_seeds(seed, episodes)]
+        results = []
+        with tqdm(total=episodes, desc=f"eval {env_id}", unit="episode", file=sys.stderr,
+                  disable=not progress, dynamic_ncols=True) as bar:
+            for s in episode_seeds(seed, episodes):
+                results.append(run_episode(trained, env, s))
+                bar.set_postfix(success=f"{np.mean([r.success for r in results]):.0%}",
+                                refresh=False)
+                bar.update()
     finally:
         env.close()
     returns = np.array([r.episode_return for r in results])
@@ -204,12 +215,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seeds the episode seeds")
     p.add_argument("--time-limit-s", type=float, metavar="T",
                    help="episode time limit of a piars task (default: the task's own)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_eval)
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
     run_dir, shipped = resolve_run_dir(args.run_dir, args.pretrained)
     summary = evaluate_run(run_dir, args.task, args.episodes, args.seed, args.time_limit_s,
-                           write=not shipped)
+                           write=not shipped, progress=not args.no_progress)
     print(summary.table())
     return 0

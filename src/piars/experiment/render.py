@@ -1,6 +1,6 @@
 """A video of a run folder's policy:
 
-    piars render RUN_DIR [--out PATH] [--seconds S] [--task ID] [--seed S]
+    piars render RUN_DIR [--out PATH] [--seconds S] [--episodes N] [--task ID] [--seed S]
 
 One rollout of the latest checkpoint's policy (as in `piars eval`), filmed by the task's video
 camera (`piars.envs.rendering.video_view`: a chase camera on the stone courses, looking down on
@@ -39,7 +39,7 @@ from piars.errors import ConfigError
 from piars.experiment.evaluate import check_compatible, task_env_args
 from piars.experiment.pretrained import resolve_run_dir
 from piars.experiment.run_folder import load_trained_policy
-from piars.experiment.video import write_video
+from piars.experiment.video import check_video_path, write_video
 from piars.runtime.rollout import make_env
 
 
@@ -73,48 +73,63 @@ def _scene_with_markers(env: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def render_run(run_dir: Path | str, out: Path | str | None = None, seconds: float = 10.0,
-               task: str | None = None, seed: int = 0) -> Path:
+               task: str | None = None, seed: int = 0, episodes: int = 1) -> Path:
+    """Film `episodes` episodes (environment seeds seed, seed + 1, ...), each up to `seconds`,
+    one after the other in one video."""
     if not seconds > 0:
         raise ConfigError(f"--seconds: must be > 0, got {seconds}")
+    if episodes < 1:
+        raise ConfigError(f"--episodes: must be >= 1, got {episodes}")
+    out = Path(out) if out is not None else Path(run_dir) / "videos" / "rollout.mp4"
+    check_video_path(out)  # before the minutes of filming, not after
     trained = load_trained_policy(run_dir)
     env_id, kwargs, max_steps = task_env_args(
         trained, task, seconds + 1.0 if (task or trained.env_id).startswith("piars/") else None)
     env = make_env(env_id, kwargs, max_steps)
+    frames: list[np.ndarray] = []
     try:
         check_compatible(trained, env, env_id)
         base = env.unwrapped
         if not hasattr(base, "controller") or not hasattr(base, "world"):
             raise ConfigError(f"--task {env_id!r}: piars render films piars locomotion tasks")
-        cameras = [cam.name for cam in getattr(base, "cameras", ())]
         dt = float(base.config.policy_dt_s)
-        obs, info = env.reset(seed=seed)
-        frames = []
-        total = 0.0
-        for step in range(int(round(seconds / dt)) + 1):
-            rgb, clip_from_world = _scene_with_markers(base)
-            points, swinging = commanded_footholds_world(base)
-            insets = [(key, depth_inset(obs[key])) for key in cameras if key in obs]
-            caption = (f"{env_id}  t={step * dt:5.2f} s  return={total:6.3f}  "
-                       f"distance={info.get('distance_travelled_m', 0.0):5.2f} m")
-            h, w = rgb.shape[:2]
-            frames.append(compose_frame(rgb, insets, project_px(clip_from_world, w, h, points),
-                                        swinging, caption))
-            if step * dt >= seconds:
-                break
-            obs, reward, terminated, truncated, info = env.step(trained.act(obs))
-            total += float(reward)
-            if terminated or truncated:
-                rgb, _ = _scene_with_markers(base)
-                frames.append(compose_frame(rgb, [], None, None,
-                                            f"{env_id}: {info.get('termination_reason')} after "
-                                            f"{info.get('time_s', 0.0):.2f} s"))
-                print(f"render: episode ended after {info.get('time_s', 0.0):.2f} s: "
-                      f"{info.get('termination_reason')}", file=sys.stderr)
-                break
+        for episode in range(episodes):
+            label = env_id if episodes == 1 else f"{env_id} ep {episode + 1}/{episodes}"
+            frames += _film_episode(env, trained, seed + episode, seconds, dt, label)
     finally:
         env.close()
-    out = Path(out) if out is not None else Path(run_dir) / "videos" / "rollout.mp4"
     return write_video(frames, out, fps=1.0 / dt)
+
+
+def _film_episode(env: Any, trained: Any, seed: int, seconds: float, dt: float,
+                  label: str) -> list[np.ndarray]:
+    base = env.unwrapped
+    cameras = [cam.name for cam in getattr(base, "cameras", ())]
+    obs, info = env.reset(seed=seed)
+    frames = []
+    total = 0.0
+    for step in range(int(round(seconds / dt)) + 1):
+        rgb, clip_from_world = _scene_with_markers(base)
+        points, swinging = commanded_footholds_world(base)
+        insets = [(key, depth_inset(obs[key])) for key in cameras if key in obs]
+        caption = (f"{label}  t={step * dt:5.2f} s  return={total:6.3f}  "
+                   f"distance={info.get('distance_travelled_m', 0.0):5.2f} m")
+        h, w = rgb.shape[:2]
+        frames.append(compose_frame(rgb, insets, project_px(clip_from_world, w, h, points),
+                                    swinging, caption))
+        if step * dt >= seconds:
+            break
+        obs, reward, terminated, truncated, info = env.step(trained.act(obs))
+        total += float(reward)
+        if terminated or truncated:
+            rgb, _ = _scene_with_markers(base)
+            frames.append(compose_frame(rgb, [], None, None,
+                                        f"{label}: {info.get('termination_reason')} after "
+                                        f"{info.get('time_s', 0.0):.2f} s"))
+            print(f"render: episode (seed {seed}) ended after {info.get('time_s', 0.0):.2f} s: "
+                  f"{info.get('termination_reason')}", file=sys.stderr)
+            break
+    return frames
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -127,14 +142,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "of RUN_DIR (default --out: NAME.mp4 in the current folder)")
     p.add_argument("--out", metavar="PATH",
                    help="video file, .mp4 or .gif (default RUN_DIR/videos/rollout.mp4)")
-    p.add_argument("--seconds", type=float, default=10.0, metavar="S")
+    p.add_argument("--seconds", type=float, default=10.0, metavar="S",
+                   help="seconds filmed per episode")
+    p.add_argument("--episodes", type=int, default=1, metavar="N",
+                   help="episodes filmed one after the other (seeds S, S+1, ...)")
     p.add_argument("--task", metavar="ID", help="environment id (default: the training task)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="environment seed")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="environment seed of the first episode")
     p.set_defaults(func=cmd_render)
 
 
 def cmd_render(args: argparse.Namespace) -> int:
     run_dir, shipped = resolve_run_dir(args.run_dir, args.pretrained)
     out = args.out if args.out is not None or not shipped else f"{args.pretrained}.mp4"
-    print(render_run(run_dir, out, args.seconds, args.task, args.seed))
+    print(render_run(run_dir, out, args.seconds, args.task, args.seed, args.episodes))
     return 0

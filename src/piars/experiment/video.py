@@ -19,9 +19,21 @@ import numpy as np
 import piars.envs  # noqa: F401  (registers the environments)
 from piars.errors import ConfigError
 
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+
+def check_video_path(path: str | Path) -> None:
+    """A one-line ConfigError for a video name this writer cannot encode (ffmpeg would fail on
+    it only after the filming, with a "Broken pipe")."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in VIDEO_SUFFIXES:
+        raise ConfigError(f"--out {str(path)!r}: the video format {suffix or '(none)'!r} is not "
+                          f"written (allowed: {', '.join(VIDEO_SUFFIXES)})")
+
 
 def write_video(frames: Sequence[np.ndarray], path: str | Path, fps: float) -> Path:
     """Write RGB uint8 frames (H, W, 3); returns the path written (GIF if MP4 is impossible)."""
+    check_video_path(path)
     if not frames:
         raise ConfigError("video: no frames to write")
     path = Path(path)
@@ -47,6 +59,7 @@ def record(env_id: str, seconds: float, out: str | Path, seed: int = 0,
     """Roll out `policy` (default: action 0) for up to `seconds` and write the video."""
     if not seconds > 0:
         raise ConfigError(f"--seconds must be > 0, got {seconds}")
+    check_video_path(out)
     if env_id not in gymnasium.registry:
         known = ", ".join(k for k in gymnasium.registry if k.startswith("piars/"))
         raise ConfigError(f"--env must be a registered environment ({known}), got {env_id!r}")

@@ -110,7 +110,8 @@ def success_rate(flags: Sequence[bool | None]) -> float:
     return float(np.mean(known)) if known else float("nan")
 
 
-def make_env(env_id: str, kwargs: Mapping[str, Any], max_episode_steps: int) -> gym.Env:
+def make_env(env_id: str, kwargs: Mapping[str, Any], max_episode_steps: int | None
+             ) -> gym.Env:
     horizon = episode_steps(env_id, kwargs, max_episode_steps)
     return gym.make(env_id, max_episode_steps=horizon, **dict(kwargs))
 
