@@ -18,6 +18,7 @@ from pathlib import Path
 
 import gymnasium as gym
 from stable_baselines3 import PPO
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecNormalize
 
 import piars  # noqa: F401  (registers the piars/ environments)
@@ -27,7 +28,8 @@ from piars.sb3 import PIARSEncoderExtractor
 def make_env(seconds: float):
     def build() -> gym.Env:
         importlib.import_module("piars")  # registers the ids in a fresh subprocess too
-        return gym.make("piars/UnevenSteppingStones-v0", time_limit_s=seconds)
+        # Monitor records each episode's return and length, which SB3 logs (ep_rew_mean)
+        return Monitor(gym.make("piars/UnevenSteppingStones-v0", time_limit_s=seconds))
     return build
 
 

@@ -162,3 +162,18 @@ def test_the_run_folder_config_shows_the_resolved_pi_k():
     assert parse_config(dumped).pi.k == 30
     assert default_pi_k("piars/IndoorNavigation-v0") == 30
     assert default_pi_k("piars/UnevenSteppingStones-v0") == 5
+
+
+def test_presets_and_dumped_configs_carry_no_section_their_algorithm_ignores():
+    import yaml
+
+    from piars.config import IGNORED_SECTIONS, preset_data
+
+    assert "ars" in IGNORED_SECTIONS["sac"]
+    for name in available_presets():
+        cfg = load_config(name)
+        ignored = set(IGNORED_SECTIONS.get(cfg.algo, ()))
+        assert not ignored & set(preset_data(name)), name
+        dumped = yaml.safe_load(dump_config(cfg))
+        assert not ignored & set(dumped), name
+        assert parse_config(dumped) == cfg, name  # the dump still reads back to the same config

@@ -52,3 +52,26 @@ def test_ppo_trains_a_few_hundred_steps_with_the_extractor():
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (1, 20) and np.isfinite(action).all()
     venv.close()
+
+
+def test_the_ppo_example_wraps_its_envs_in_monitor_so_sb3_logs_episode_returns():
+    import importlib.util
+    from pathlib import Path
+
+    from stable_baselines3.common.monitor import Monitor
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "ppo_stepping_stones.py"
+    spec = importlib.util.spec_from_file_location("ppo_stepping_stones", path)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    env = example.make_env(0.1)()
+    try:
+        assert isinstance(env, Monitor)
+        env.reset(seed=0)
+        done = False
+        while not done:
+            _, _, terminated, truncated, info = env.step(np.zeros(20, np.float32))
+            done = terminated or truncated
+        assert "episode" in info and info["episode"]["l"] == 2  # 0.1 s: two policy steps
+    finally:
+        env.close()

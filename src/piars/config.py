@@ -250,6 +250,14 @@ ALGORITHM_SECTIONS: dict[str, dict[str, Any]] = {
 }
 
 
+# algo -> the common sections it never reads: its dumped config (config.yaml, --print-config)
+# leaves them out, and its presets must not set them (SAC steps one env in the learner).
+IGNORED_SECTIONS: dict[str, tuple[str, ...]] = {
+    "sac": ("ars", "backend"),
+    "pisac": ("ars", "backend"),
+}
+
+
 def register_algorithm_sections(algo: str, sections: dict[str, Any]) -> None:
     """The sections of a new algorithm: name -> dataclass or "module:Dataclass"."""
     ALGORITHM_SECTIONS[algo] = dict(sections)
@@ -601,4 +609,7 @@ def check_env_id(env_id: str) -> None:
 
 
 def dump_config(cfg: Config) -> str:
-    return yaml.safe_dump(to_dict(cfg), sort_keys=False)
+    data = to_dict(cfg)
+    for name in IGNORED_SECTIONS.get(cfg.algo, ()):
+        data.pop(name, None)
+    return yaml.safe_dump(data, sort_keys=False)

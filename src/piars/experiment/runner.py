@@ -26,7 +26,7 @@ import numpy as np
 
 from piars.algos.interface import Algorithm, Counters
 from piars.algos.registry import make_algorithm
-from piars.config import Config, dump_config
+from piars.config import IGNORED_SECTIONS, Config, dump_config
 from piars.experiment.checkpoint import (
     atomic_write_text,
     latest_checkpoint,
@@ -78,6 +78,8 @@ def clear_failed_start(run_dir: Path) -> None:
 def preflight(cfg: Config) -> None:
     """What can fail after the run folder is written, checked before it is: the backend's
     package (the Ray backend starts with the first rollouts)."""
+    if "backend" in IGNORED_SECTIONS.get(cfg.algo, ()):
+        return  # (SAC steps its one environment in this process)
     if cfg.backend.name == "ray" and not installed("ray"):
         raise MissingExtraError(missing_message("backend.name=ray (--backend ray)", "ray", "ray"))
 
