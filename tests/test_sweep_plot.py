@@ -140,3 +140,56 @@ def test_distance_and_success_panels_with_their_own_reference_lines(tmp_path, ca
         main(["plot", str(old), "--out", str(tmp_path / "old.png"), "--metric", "speed"])
     assert bad.value.code == 2
     assert "choose from 'return', 'distance', 'success'" in capsys.readouterr().err
+
+
+def _task_run(path, algo, task, returns):
+    path.mkdir(parents=True)
+    (path / "config.yaml").write_text(yaml.safe_dump({"algo": algo, "env": {"id": task}}))
+    lines = ["iteration,episodes,eval_return_mean"]
+    lines += [f"{i},{10 * i},{r}" for i, r in enumerate(returns)]
+    (path / "metrics.csv").write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_plot_writes_beside_its_runs_or_where_out_says(tmp_path, capsys, monkeypatch):
+    runs = [_fake_run(tmp_path / "sweep" / f"trial-{i}", "ars", [0, 10], [0.0, 1.0 + i])
+            for i in range(2)]
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert main(["plot", *map(str, runs)]) == 0
+    assert (tmp_path / "sweep" / "comparison.png").is_file()
+    assert (tmp_path / "sweep" / "comparison.json").is_file()
+    assert not any(elsewhere.iterdir())
+    (tmp_path / "figs").mkdir()
+    assert main(["plot", *map(str, runs), "--out", str(tmp_path / "figs")]) == 0
+    assert (tmp_path / "figs" / "comparison.svg").is_file()
+    capsys.readouterr()
+    assert main(["plot", *map(str, runs), "--out", str(tmp_path / "x.pdf")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "x.pdf" in err[0] and ".png" in err[0]
+
+
+def test_runs_of_different_tasks_get_a_panel_each_never_one_average(tmp_path, capsys):
+    runs = [_task_run(tmp_path / "a", "ars", "piars/UnevenSteppingStones-v0", [0.0, 2.0]),
+            _task_run(tmp_path / "b", "ars", "piars/QuincuncialPiles-v0", [0.0, 8.0])]
+    summary = aggregate([read_run_curve(r) for r in runs])
+    assert set(summary) == {"ars on piars/UnevenSteppingStones-v0",
+                            "ars on piars/QuincuncialPiles-v0"}
+    assert [g["final_mean"] for g in summary.values()] == [8.0, 2.0]
+    out = tmp_path / "cmp.png"
+    assert main(["plot", *map(str, runs), "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "one row of panels per task" in captured.err
+    svg = out.with_suffix(".svg").read_text()
+    # a panel titled with each task
+    assert "piars/UnevenSteppingStones-v0" in svg and "piars/QuincuncialPiles-v0" in svg
+
+
+def test_one_run_is_labelled_as_the_run_not_a_mean_and_standard_error(tmp_path, capsys):
+    run = _fake_run(tmp_path / "r", "ars", [0, 10], [0.0, 1.0])
+    out = tmp_path / "one.png"
+    assert main(["plot", str(run), "--out", str(out)]) == 0
+    assert "one run: no s.e." in capsys.readouterr().out
+    svg = out.with_suffix(".svg").read_text()
+    assert "(one run)" in svg and "s.e." not in svg

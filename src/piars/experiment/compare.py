@@ -10,7 +10,10 @@ error (sample standard deviation / sqrt(n)) per group, one panel per ``--metric`
 distance, success), with optional reference lines (the scripted oracle, action 0), and is
 written as PNG and SVG; the numbers behind it go to a JSON file beside them, all three metrics
 on the same grid, since a return alone cannot tell a policy that crosses from one that walks
-far and falls.
+far and falls. Runs of different tasks (``env.id``) are never averaged or drawn on one axis:
+each task gets its own row of panels. With one run in a group there is no standard error: the
+curve is the run itself, and the axis says so. The files go to ``--out``, by default
+``comparison.png`` in the folder that holds the runs (a sweep's folder for its trials).
 """
 
 from __future__ import annotations
@@ -18,6 +21,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +34,8 @@ from piars.errors import ConfigError
 from piars.experiment.logger import read_metrics
 
 GRID_POINTS = 200
+DEFAULT_OUT_NAME = "comparison.png"
+OUT_SUFFIXES = (".png", ".svg", ".json")  # all three are written, whichever --out names
 # --metric name -> (axis label, the summary's keys of its mean and standard-error curves)
 METRICS = {
     "return": ("evaluation return", "mean", "stderr"),
@@ -41,6 +48,7 @@ METRICS = {
 class RunCurve:
     run_dir: Path
     group: str
+    task: str             # env.id of the run
     episodes: np.ndarray  # training episodes at each evaluation
     returns: np.ndarray   # mean evaluation return there
     successes: np.ndarray  # success rate there (NaN: no success signal, or an older run)
@@ -63,13 +71,16 @@ def read_run_curve(run_dir: Path, group_by: str = "algo") -> RunCurve:
     if not config_path.is_file() or not metrics_path.is_file():
         raise ConfigError(f"RUN_DIR {str(run_dir)!r} is not a run folder (it needs config.yaml "
                           "and metrics.csv)")
-    group = _config_field(yaml.safe_load(config_path.read_text()) or {}, group_by)
+    config = yaml.safe_load(config_path.read_text()) or {}
+    group = _config_field(config, group_by)
+    env = config.get("env") if isinstance(config, dict) else None
+    task = str(env.get("id", "?")) if isinstance(env, dict) else "?"
     rows = [r for r in read_metrics(metrics_path)
             if math.isfinite(r.get("eval_return_mean", math.nan))]
     if not rows:
         raise ConfigError(f"RUN_DIR {str(run_dir)!r} has no evaluation rows yet "
                           "(eval_return_mean is empty)")
-    return RunCurve(run_dir, group, np.array([r["episodes"] for r in rows], dtype=float),
+    return RunCurve(run_dir, group, task, np.array([r["episodes"] for r in rows], dtype=float),
                     np.array([r["eval_return_mean"] for r in rows], dtype=float),
                     np.array([r.get("eval_success_rate", math.nan) for r in rows], dtype=float),
                     np.array([r.get("eval_distance_mean_m", math.nan) for r in rows],
@@ -85,10 +96,13 @@ def _mean_stderr(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def aggregate(curves: list[RunCurve]) -> dict[str, dict[str, list[float] | int]]:
-    """Per group: grid of episodes, mean, standard error and the number of runs."""
+    """Per group: grid of episodes, mean, standard error and the number of runs. Runs of
+    different tasks are never one group: with several tasks a group is named "GROUP on TASK"."""
+    tasks = {c.task for c in curves}
     groups: dict[str, list[RunCurve]] = {}
     for curve in curves:
-        groups.setdefault(curve.group, []).append(curve)
+        key = curve.group if len(tasks) == 1 else f"{curve.group} on {curve.task}"
+        groups.setdefault(key, []).append(curve)
     out = {}
     for name, members in sorted(groups.items()):
         start = max(float(c.episodes[0]) for c in members)
@@ -103,7 +117,7 @@ def aggregate(curves: list[RunCurve]) -> dict[str, dict[str, list[float] | int]]
         distance, distance_se = _mean_stderr(np.stack([c.distances_m[i] for c, i in
                                                        zip(members, latest, strict=True)]))
         out[name] = {"episodes": grid.tolist(), "mean": mean.tolist(), "stderr": se.tolist(),
-                     "runs": len(members), "final_mean": float(mean[-1]),
+                     "runs": len(members), "task": members[0].task, "final_mean": float(mean[-1]),
                      "final_stderr": float(se[-1]),
                      "success_rate_mean": _finite_or_none(success),
                      "success_rate_stderr": _finite_or_none(success_se),
@@ -148,12 +162,18 @@ def plot_comparison(summary: dict, out_path: Path, title: str | None = None,
     for metric in metrics:
         if metric not in METRICS:
             raise ConfigError(f"--metric {metric!r}: allowed {', '.join(METRICS)}")
-    fig = Figure(figsize=(7 if len(metrics) == 1 else 4.6 * len(metrics), 4.2), dpi=120)
-    axes = np.atleast_1d(fig.subplots(1, len(metrics)))  # no pyplot: no global backend
+    tasks = list(dict.fromkeys(str(g.get("task", "")) for g in summary.values()))
+    fig = Figure(figsize=(7 if len(metrics) == 1 else 4.6 * len(metrics), 4.2 * len(tasks)),
+                 dpi=120)
+    # no pyplot: no global backend
+    axes = np.asarray(fig.subplots(len(tasks), len(metrics), squeeze=False))
     styles = ("--", ":", "-.", (0, (5, 1)))
-    for ax, metric in zip(axes, metrics, strict=True):
+    panels = [(axes[r, c], task, metric) for r, task in enumerate(tasks)
+              for c, metric in enumerate(metrics)]
+    for ax, task, metric in panels:
         axis_label, mean_key, se_key = METRICS[metric]
-        for name, g in summary.items():
+        shown = {name: g for name, g in summary.items() if str(g.get("task", "")) == task}
+        for name, g in shown.items():
             x = np.asarray(g["episodes"], dtype=float)
             m = np.array([np.nan if v is None else v for v in g[mean_key]], dtype=float)
             s = np.array([np.nan if v is None else v for v in g[se_key]], dtype=float)
@@ -163,7 +183,16 @@ def plot_comparison(summary: dict, out_path: Path, title: str | None = None,
         for i, (label, value) in enumerate(lines):
             ax.axhline(value, color="k", ls=styles[i % len(styles)], lw=1.0, label=label)
         ax.set_xlabel("training episodes")
-        ax.set_ylabel(f"{axis_label} (mean +- s.e.)")
+        singles = [g["runs"] == 1 for g in shown.values()]
+        if all(singles):
+            ax.set_ylabel(f"{axis_label} (one run)" if len(singles) == 1 else
+                          f"{axis_label} (one run each)")
+        elif any(singles):
+            ax.set_ylabel(f"{axis_label} (mean +- s.e.; n=1: the run)")
+        else:
+            ax.set_ylabel(f"{axis_label} (mean +- s.e.)")
+        if len(tasks) > 1:
+            ax.set_title(task, fontsize="medium")
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize="small")
     if title:
@@ -185,8 +214,9 @@ def register_plot(subparsers: argparse._SubParsersAction) -> None:
         description="One curve per algorithm (or --group-by field), one panel per --metric; "
                     "PNG, SVG and JSON.")
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
-    p.add_argument("--out", default="comparison.png", help="output path (.png; .svg and .json "
-                   "are written beside it)")
+    p.add_argument("--out", metavar="PATH", help="output file (.png; .svg and .json are written "
+                   f"beside it) or folder; default: {DEFAULT_OUT_NAME} in the folder holding "
+                   "the runs")
     p.add_argument("--group-by", default="algo", help="config field that names a curve")
     p.add_argument("--title", default=None)
     p.add_argument("--metric", nargs="+", choices=tuple(METRICS), default=["return"],
@@ -201,15 +231,37 @@ def register_plot(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_plot)
 
 
+def output_path(out: str | None, run_dirs: list[str]) -> Path:
+    """Where `piars plot` writes: --out (a file, or a folder for comparison.png in it), by
+    default beside the runs (the folder that holds them all)."""
+    if out is None:
+        parents = [os.path.abspath(Path(d).parent) for d in run_dirs]
+        return Path(os.path.commonpath(parents)) / DEFAULT_OUT_NAME
+    path = Path(out)
+    if path.is_dir() or out.endswith(("/", os.sep)):
+        return path / DEFAULT_OUT_NAME
+    if path.suffix and path.suffix.lower() not in OUT_SUFFIXES:
+        raise ConfigError(f"--out {out!r}: the figure is written as .png, .svg and .json "
+                          f"(allowed: a name ending in {', '.join(OUT_SUFFIXES)}, or a folder)")
+    return path.with_suffix(".png")
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
+    out = output_path(args.out, args.run_dirs)
     curves = [read_run_curve(Path(d), args.group_by) for d in args.run_dirs]
     summary = aggregate(curves)
     metrics = tuple(args.metric)
     references = parse_references(args.reference, args.reference_label, metrics[0])
-    written = plot_comparison(summary, Path(args.out), args.title, references, metrics)
-    json_path = Path(args.out).with_suffix(".json")
+    written = plot_comparison(summary, out, args.title, references, metrics)
+    json_path = out.with_suffix(".json")
     json_path.write_text(json.dumps(summary, indent=1) + "\n")
+    if len({g["task"] for g in summary.values()}) > 1:
+        print("runs of several tasks: one row of panels per task", file=sys.stderr)
     for name, g in summary.items():
+        if g["runs"] == 1:
+            print(f"{name}: n=1 final {g['final_mean']:.4g} (one run: no s.e.) at "
+                  f"{g['episodes'][-1]:.0f} episodes")
+            continue
         success = g["final_success_rate"]
         success_text = ("no success signal" if success is None else
                         f"success rate {success:.0%} +- {g['final_success_rate_stderr']:.0%}")
