@@ -299,7 +299,7 @@ def _spoil(path: Path, how: str) -> None:
     ("truncated", "checkpoint '{path}' is corrupt (cannot be read)"),
     ("empty", "checkpoint '{path}' is corrupt (cannot be read)"),
     ("foreign", "checkpoint '{path}' is not a piars checkpoint "
-                "(allowed format: piars-checkpoint/1)"),
+                "(allowed formats: piars-checkpoint/2, piars-checkpoint/1)"),
     ("other-algo", "checkpoint '{path}' was written by algo='sac', not algo='ars'"),
 ])
 def test_a_bad_checkpoint_gives_one_clear_line(finished_run, tmp_path, capsys, how, message):

@@ -257,7 +257,7 @@ class Runner:
         """Load the latest checkpoint of `run_dir`; returns its iteration."""
         if self.run_dir is None:
             raise ValueError("resume needs a run folder")
-        payload = load_checkpoint(latest_checkpoint(self.run_dir), self.cfg.algo)
+        payload = load_checkpoint(latest_checkpoint(self.run_dir), self.cfg.algo, side=True)
         self.load_state_dict(payload["state"])
         return self.iteration
 
