@@ -13,6 +13,8 @@ $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -c constraints.txt -e '.[$(EXTRAS)]'
+	# numba's kernels compile here, once, rather than silently at the first reset()
+	$(PY) -m piars.envs.kernels
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -47,6 +47,7 @@ from piars.envs.control.controller import (
     LocomotionController,
     decode_action,
 )
+from piars.envs.kernels import install_notice
 from piars.envs.physics import DEFAULT_ENGINE, check_engine, make_world
 from piars.envs.physics.settings import PhysicsSettings, whole_steps
 from piars.envs.randomization import DynamicsRandomization
@@ -126,6 +127,7 @@ class LocomotionEnv(gymnasium.Env):
                  = None, render_mode: str | None = None, strict_actions: bool = False,
                  engine: str = DEFAULT_ENGINE) -> None:
         self.engine = check_engine(engine)
+        install_notice()  # the first reset after installing compiles: say so, in one line
         self.scene = scene
         self.task = task
         self.cameras = tuple(cameras)

@@ -27,6 +27,8 @@ import numpy as np
 from piars.algos.interface import Algorithm, Counters
 from piars.algos.registry import make_algorithm
 from piars.config import IGNORED_SECTIONS, Config, dump_config
+from piars.envs.kernels import cache_is_cold, run_workload
+from piars.envs.physics import DEFAULT_ENGINE
 from piars.experiment.checkpoint import (
     atomic_write_text,
     latest_checkpoint,
@@ -73,6 +75,17 @@ def clear_failed_start(run_dir: Path) -> None:
             shutil.rmtree(path)
         elif path.exists():
             path.unlink()
+
+
+def warm_kernels(cfg: Config) -> None:
+    """Compile the simulator's kernels here, once, before rollout processes start, when the
+    cache lacks them (each process would otherwise compile its own copy at its first reset)."""
+    if not cfg.env.id.startswith("piars/") or "backend" in IGNORED_SECTIONS.get(cfg.algo, ()):
+        return
+    if cfg.backend.name == "serial" or cfg.backend.workers == 1 or not cache_is_cold():
+        return
+    engine = cfg.env.kwargs.get("engine", DEFAULT_ENGINE)
+    run_workload([cfg.env.id], [engine], steps=2)
 
 
 def preflight(cfg: Config) -> None:
@@ -324,6 +337,7 @@ def train_run_folder(cfg: Config, run_dir: Path, resume: bool) -> int:
     (0 done, 130 interrupted, 1 disk full). A folder that a failed start left (`failed_start`)
     is started again, whether resumed or not."""
     preflight(cfg)
+    warm_kernels(cfg)
     if failed_start(run_dir):
         print(f"{run_dir} holds a run that stopped before its first iteration: starting it "
               f"again", file=sys.stderr)
