@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import pytest
+import yaml
 
 from piars.cli import build_parser, main
 from piars.experiment.logger import read_metrics
@@ -128,3 +129,83 @@ def test_print_config_prints_the_resolved_config_and_trains_nothing(preset, tmp_
     assert data["seed"] == 7 and data["backend"]["workers"] == 3
     assert out == dump_config(load_config(preset, overrides=["seed=7", "backend.workers=3"]))
     assert not (tmp_path / "runs").exists()
+
+
+def test_the_common_budgets_are_flags_that_set_their_config_keys(capsys):
+    assert main(["train", "--preset", "piars_quick", "--max-wall-s", "60", "--max-episodes", "7",
+                 "--max-iterations", "3", "--print-config"]) == 0
+    train = yaml.safe_load(capsys.readouterr().out)["train"]
+    assert (train["max_wall_s"], train["max_episodes"], train["max_iterations"]) == (60.0, 7, 3)
+
+
+def test_train_help_names_the_budgets_the_overrides_and_the_defaults(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "--max-wall-s S" in out and "--max-episodes N" in out
+    assert "Any config key can be overridden as key=value" in out
+    assert "1000 where it sets none" in out and "pool where it sets none" in out
+
+
+def test_an_unknown_option_is_reported_under_the_subcommand(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--preset", "piars_quick", "--frobnicate", "60"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: piars train" in err and "unrecognized argument: --frobnicate" in err
+
+
+def test_a_missing_backend_package_is_refused_before_the_run_folder_is_written(
+        tmp_path, capsys, monkeypatch):
+    import piars.experiment.runner as runner
+
+    monkeypatch.setattr(runner, "installed", lambda module: module != "ray")
+    run = tmp_path / "run"
+    args = ["train", "--preset", "halfcheetah_v2t", "--run-dir", str(run), *TINY]
+    assert main([*args, "--backend", "ray"]) == 2
+    assert "pip install 'piars[ray]'" in _error(capsys)
+    assert not run.exists()
+
+
+def test_a_folder_left_by_a_failed_start_is_started_again_by_a_rerun_or_a_resume(
+        tmp_path, capsys, monkeypatch):
+    import piars.experiment.runner as runner
+    import piars.extras as extras
+
+    # the backend's own import fails after the folder is written (the preflight let it by)
+    monkeypatch.setattr(runner, "preflight", lambda cfg: None)
+    monkeypatch.setattr(extras, "installed", lambda module: module != "ray")
+    run = tmp_path / "run"
+    args = ["train", "--preset", "halfcheetah_v2t", "--run-dir", str(run), *TINY,
+            "train.max_iterations=1"]
+    assert main([*args, "--backend", "ray"]) == 2
+    capsys.readouterr()
+    assert (run / "config.yaml").is_file() and not read_metrics(run / "metrics.csv")
+    assert runner.failed_start(run)
+    monkeypatch.undo()
+
+    assert main(args) == 0  # the same command, on the serial backend, takes the folder over
+    assert "starting it again" in capsys.readouterr().err
+    assert [r["iteration"] for r in read_metrics(run / "metrics.csv")] == [1]
+    assert not runner.failed_start(run)  # a run with rows and a checkpoint is not taken over
+    assert main(args) == 2
+    assert "already exists and is not empty" in _error(capsys)
+
+
+def test_resume_of_a_failed_start_starts_it_with_its_own_config(tmp_path, capsys):
+    import piars.experiment.runner as runner
+
+    run = tmp_path / "run"
+    assert main(["train", "--preset", "halfcheetah_v2t", "--run-dir", str(run), *TINY,
+                 "train.max_iterations=1"]) == 0
+    for path in (run / "checkpoints").iterdir():
+        path.unlink()
+    (run / "metrics.csv").write_text("")
+    (run / "learning_curve.png").unlink()
+    assert runner.failed_start(run)
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 0
+    assert [r["iteration"] for r in read_metrics(run / "metrics.csv")] == [1]
+    # a user's own file in the folder is never taken over
+    (run / "notes.txt").write_text("mine")
+    assert not runner.failed_start(run)

@@ -21,6 +21,7 @@ import gymnasium as gym
 import yaml
 
 import piars.envs  # noqa: F401  (registers the piars environment ids that check_env_id knows)
+from piars.env_kwargs import check_env_kwargs
 from piars.errors import ConfigError
 from piars.moments import NORMALIZER_CLIP
 from piars.nets.pi_heads import CRITICS as PI_CRITICS
@@ -258,6 +259,14 @@ ALGORITHM_SECTIONS: dict[str, dict[str, Any]] = {
     "piars": {"pi": PIConfig, "replay": ReplayConfig},
     "sac": {"sac": SACConfig, "replay": ReplayConfig},
     "pisac": {"sac": SACConfig, "replay": ReplayConfig, "pi": PIConfig},
+}
+
+
+# algo -> the common sections it never reads: its dumped config (config.yaml, --print-config)
+# leaves them out, and its presets must not set them (SAC steps one env in the learner).
+IGNORED_SECTIONS: dict[str, tuple[str, ...]] = {
+    "sac": ("ars", "backend"),
+    "pisac": ("ars", "backend"),
 }
 
 
@@ -592,6 +601,7 @@ def validate(cfg: Config, check_env: bool = True) -> None:
             check()
     if check_env:
         check_env_id(cfg.env.id)
+        check_env_kwargs(cfg.env.id, cfg.env.kwargs)
 
 
 def _positive(name: str, value: float) -> None:
@@ -608,4 +618,7 @@ def check_env_id(env_id: str) -> None:
 
 
 def dump_config(cfg: Config) -> str:
-    return yaml.safe_dump(to_dict(cfg), sort_keys=False)
+    data = to_dict(cfg)
+    for name in IGNORED_SECTIONS.get(cfg.algo, ()):
+        data.pop(name, None)
+    return yaml.safe_dump(data, sort_keys=False)
