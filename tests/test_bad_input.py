@@ -113,7 +113,7 @@ CASES: list[tuple[str, list[str], str]] = [
     ("override-into-a-value", ["--preset", PRESET, "ars.num_directions.x=3"],
      "piars: error: override 'ars.num_directions.x': ars.num_directions is not a section"),
     ("unknown-flag", ["--preset", PRESET, "--frobnicate"],
-     "piars: error: unrecognized argument: --frobnicate"),
+     "piars train: error: unrecognized argument: --frobnicate"),
     ("preset-and-config", ["--preset", PRESET, "--config", "{tmp}/bad.yaml"],
      "piars train: error: argument --config: not allowed with argument --preset"),
     ("run-dir-not-empty", ["--preset", PRESET, "--run-dir", "{tmp}/full"],
