@@ -142,6 +142,8 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "empty").mkdir()
     (tmp_path / "nockpt").mkdir()
     (tmp_path / "nockpt" / "config.yaml").write_text("algo: ars\nenv:\n  id: Swimmer-v5\n")
+    # A row logged, yet no checkpoint: not a failed start, which --resume would start again.
+    (tmp_path / "nockpt" / "metrics.csv").write_text("iteration,episodes\n1,8\n")
     monkeypatch.chdir(tmp_path)  # nothing may land in the repository's runs/
     return tmp_path
 
