@@ -131,6 +131,8 @@ def piars_tasks() -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # Here, not at the top: locomotion_env imports this module for install_notice, and the
+    # physics package it would load is only needed by the command line.
     from piars.envs.physics import ENGINES
 
     parser = argparse.ArgumentParser(description="Compile every piars kernel into numba's "
