@@ -21,7 +21,7 @@ from piars.algos.registry import register_algorithm, unregister_algorithm
 from piars.config import load_config
 from piars.errors import ConfigError
 from piars.experiment.runner import Runner
-from piars.runtime.noise import NoiseTable
+from piars.runtime.noise import NoiseTable, shared_noise_table
 from piars.runtime.policies import FlatParameters, LinearPolicy
 
 
@@ -301,3 +301,28 @@ def test_evaluation_episodes_can_run_longer_than_training_episodes():
         assert [e.steps for e in runner.algorithm.evaluate([1])] == [20]
     with pytest.raises(ConfigError, match="eval.max_episode_steps"):
         _small("eval.max_episode_steps=0")
+
+
+def test_split_gradient_cosine_sees_a_gradient_and_not_noise():
+    """Returns from a linear objective give two half estimates that agree; returns that are
+    noise give halves about orthogonal in a large theta, so the metric tells them apart."""
+    from piars.algos.ars import split_gradient_cosine
+
+    n = 128
+    noise = shared_noise_table(100_000, 5)
+    rng = np.random.default_rng(0)
+    # Noiseless returns still give each half's estimate a cosine of about sqrt(64 / (64 +
+    # dim)) with the gradient: the metric also says when theta is too large for N directions.
+    dim = 16
+    gradient = rng.standard_normal(dim)
+    offsets = noise.sample_offsets(rng, dim, n)
+    deltas = np.stack([noise.get(int(o), dim) for o in offsets])
+    signal = split_gradient_cosine(deltas @ gradient, -(deltas @ gradient), offsets, noise,
+                                   dim, n)
+    assert signal > 0.5
+    dim = 400
+    offsets = noise.sample_offsets(rng, dim, n)
+    noisy = [split_gradient_cosine(rng.standard_normal(n), rng.standard_normal(n), offsets,
+                                   noise, dim, n) for _ in range(50)]
+    assert abs(np.mean(noisy)) < 0.05 and max(np.abs(noisy)) < 0.3
+    assert np.isnan(split_gradient_cosine(np.ones(1), np.zeros(1), offsets[:1], noise, dim, 1))

@@ -9,6 +9,7 @@ import torch
 from piars.algos.piars import PIARS
 from piars.config import PolicyConfig as EnginePolicyConfig
 from piars.errors import ConfigError
+from piars.experiment.logger import read_metrics
 from piars.experiment.moving_bar import moving_bar_config
 from piars.experiment.runner import Runner
 from piars.runtime.policies import policy_state
@@ -142,7 +143,10 @@ def test_train_writes_pi_metrics_and_a_checkpoint(tmp_path):
         summary = runner.train()
     assert summary.iterations == 2
     header = (tmp_path / "metrics.csv").read_text().splitlines()[0].split(",")
-    assert {"pi/infonce", "pi/reward", "pi_s", "replay_steps"} <= set(header)
+    assert {"pi/infonce", "pi/reward", "pi_s", "replay_steps", "grad_split_cosine",
+            "step_cosine"} <= set(header)
+    rows = read_metrics(tmp_path / "metrics.csv")
+    assert np.isnan(rows[0]["step_cosine"]) and -1 <= rows[1]["step_cosine"] <= 1
     assert list((tmp_path / "checkpoints").iterdir())
 
 

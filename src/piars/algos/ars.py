@@ -11,6 +11,7 @@ alpha is `step_size`; the perturbations are theta +- nu * delta_k with nu = `noi
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -81,6 +82,33 @@ def ars_update(theta: np.ndarray, returns_pos: np.ndarray, returns_neg: np.ndarr
     new_theta = optimizer.step(theta, grad)
     return new_theta, ARSStats(weights.indices, weights.return_std,
                                float(np.linalg.norm(grad)), float(np.linalg.norm(new_theta)))
+
+
+def split_gradient_cosine(returns_pos: np.ndarray, returns_neg: np.ndarray,
+                          offsets: np.ndarray, noise: NoiseTable, dim: int, top: int) -> float:
+    """How much of an ARS gradient estimate is signal: the cosine between the estimates of the
+    even-numbered and the odd-numbered pairs (each keeping its top half of b), two independent
+    estimates of one gradient. Near 0 the step is mostly noise; c > 0 puts the cosine of each
+    half's estimate with the true gradient near sqrt(c), and the full estimate's near
+    sqrt(2c / (1 + c)) (their average). NaN with fewer than two pairs or a zero estimate."""
+    returns_pos = np.asarray(returns_pos, np.float64)
+    returns_neg = np.asarray(returns_neg, np.float64)
+    offsets = np.asarray(offsets)
+    if returns_pos.size < 2:
+        return math.nan
+    halves = []
+    for parity in (0, 1):
+        pairs = np.arange(parity, returns_pos.size, 2)
+        w = step_weights(returns_pos[pairs], returns_neg[pairs],
+                         max(1, min(pairs.size, round(top / 2))))
+        halves.append(noise.weighted_sum(w.weights, offsets[pairs][w.indices], dim))
+    return cosine(halves[0], halves[1])
+
+
+def cosine(a: np.ndarray, b: np.ndarray) -> float:
+    """cos(a, b); NaN where either is zero."""
+    norm = float(np.linalg.norm(a) * np.linalg.norm(b))
+    return float(np.dot(a, b) / norm) if norm > 0.0 else math.nan
 
 
 class Optimizer:

@@ -15,6 +15,7 @@ resumed run repeats exactly what an uninterrupted one does.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -23,8 +24,10 @@ from torch import nn
 
 from piars.algos.ars import (
     ars_update,
+    cosine,
     make_optimizer,
     resolve_top_directions,
+    split_gradient_cosine,
     uses_normalization,
 )
 from piars.algos.interface import EvalEpisode
@@ -75,6 +78,7 @@ class ParameterSearch:
             c.env.id, dict(c.env.kwargs), c.env.max_episode_steps, worker_policy[0],
             dict(worker_policy[1]), None if searched is None else tuple(searched),
             a.noise_table_size, self.noise_seed, c.seed, c.eval.max_episode_steps)
+        self.last_step: np.ndarray | None = None  # theta's change in the latest step
         self._owns_backend = backend is None
         self.backend = backend
 
@@ -119,12 +123,21 @@ class ParameterSearch:
         returns = np.array([r.ret for r in results]).reshape(-1, 2)  # (N, [+, -])
         theta, stats = ars_update(self.theta, returns[:, 0], returns[:, 1], offsets,
                                   self.noise, self.optimizer, self.top)
+        # How much of the step is signal: two half estimates' agreement, and the step's
+        # agreement with the previous one (a random walk gives about 0 for both).
+        split = split_gradient_cosine(returns[:, 0], returns[:, 1], offsets, self.noise,
+                                      self.flat.size, self.top)
+        step = theta - self.theta
+        previous = self.last_step
+        self.last_step = step
         self.set_theta(theta)
         self.merge_normalizer(results)
         raw = np.array([r.raw_return for r in results])
         return {"return_mean": float(raw.mean()), "return_max": float(raw.max()),
                 "return_std": float(raw.std()), "return_used_std": stats.return_std,
-                "grad_norm": stats.grad_norm, "theta_norm": stats.theta_norm}
+                "grad_norm": stats.grad_norm, "theta_norm": stats.theta_norm,
+                "grad_split_cosine": split,
+                "step_cosine": math.nan if previous is None else cosine(step, previous)}
 
     def set_theta(self, theta: np.ndarray) -> None:
         self.theta = theta
@@ -145,13 +158,16 @@ class ParameterSearch:
     def state_dict(self) -> dict[str, Any]:
         return {"theta": self.theta.copy(), "policy": policy_state(self.policy),
                 "normalizer": self.normalizer.state_dict(),
-                "optimizer": self.optimizer.state_dict()}
+                "optimizer": self.optimizer.state_dict(),
+                "last_step": None if self.last_step is None else self.last_step.copy()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         load_policy_state(self.policy, state["policy"])
         self.set_theta(np.asarray(state["theta"], np.float64).copy())
         self.normalizer.load_state_dict(state["normalizer"])
         self.optimizer.load_state_dict(state["optimizer"])
+        last = state.get("last_step")  # absent in older checkpoints: the first step_cosine NaN
+        self.last_step = None if last is None else np.asarray(last, np.float64).copy()
 
     def close(self) -> None:
         if self.backend is not None and self._owns_backend:
