@@ -177,7 +177,7 @@ def test_a_folder_left_by_a_failed_start_is_started_again_by_a_rerun_or_a_resume
     import piars.extras as extras
 
     # the backend's own import fails after the folder is written (the preflight let it by)
-    monkeypatch.setattr(runner, "preflight", lambda cfg: None)
+    monkeypatch.setattr(runner, "preflight", lambda cfg, resume=False: None)
     monkeypatch.setattr(extras, "installed", lambda module: module != "ray")
     run = tmp_path / "run"
     args = ["train", "--preset", "halfcheetah_v2t", "--run-dir", str(run), *TINY,

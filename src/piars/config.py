@@ -303,6 +303,9 @@ class Config:
     description: str = ""  # one line; `piars presets` lists each preset's
     algo: str = "ars"
     seed: int = 0
+    # A run folder whose newest checkpoint's network (and V2 observation normaliser) a fresh
+    # start of this run begins from; a resume reads its own checkpoint instead.
+    init_from: str | None = None
     env: EnvConfig = field(default_factory=EnvConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     ars: ARSConfig = field(default_factory=ARSConfig)

@@ -65,6 +65,9 @@ class ARS:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.search.load_state_dict(state)
 
+    def start_from(self, network: dict[str, Any]) -> None:
+        self.search.start_from(network)
+
     def close(self) -> None:
         self.search.close()
 

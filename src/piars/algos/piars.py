@@ -162,6 +162,9 @@ class PIARS:
         self.pi.load_state_dict(state["pi"])
         self.replay.load_state_dict(state["replay"])
 
+    def start_from(self, network: dict[str, Any]) -> None:
+        self.search.start_from(network)
+
     def close(self) -> None:
         self.search.close()
 

@@ -32,6 +32,7 @@ from piars.algos.ars import (
 )
 from piars.algos.interface import EvalEpisode
 from piars.config import Config
+from piars.errors import ConfigError
 from piars.runtime.backends import Backend, make_backend
 from piars.runtime.noise import (
     STREAM_DIRECTIONS,
@@ -168,6 +169,23 @@ class ParameterSearch:
         self.optimizer.load_state_dict(state["optimizer"])
         last = state.get("last_step")  # absent in older checkpoints: the first step_cosine NaN
         self.last_step = None if last is None else np.asarray(last, np.float64).copy()
+
+    def start_from(self, network: dict[str, Any]) -> None:
+        """Another run's network (its `policy_state`) and normaliser as the starting point:
+        theta is read back from the loaded network; the optimiser starts afresh."""
+        ours = policy_state(self.policy)
+        theirs = network["policy"]
+        for name in sorted(set(ours) | set(theirs)):
+            have = np.shape(theirs[name]) if name in theirs else "missing"
+            want = ours[name].shape if name in ours else "missing"
+            if have != want:
+                raise ConfigError(f"init_from: the network differs from this run's at {name!r} "
+                                  f"({have} there, {want} here; allowed: a run of the same "
+                                  "policy.name, policy.kwargs and observation)")
+        load_policy_state(self.policy, theirs)
+        self.set_theta(self.flat.get())
+        if self.normalize and network.get("normalizer") is not None:
+            self.normalizer.load_state_dict(network["normalizer"])
 
     def close(self) -> None:
         if self.backend is not None and self._owns_backend:

@@ -27,6 +27,34 @@ from piars.runtime.rollout import make_env
 
 # Algorithms whose policy is the paper's network searched by ARS (normaliser outside it).
 VISUAL_SEARCH_ALGOS = ("piars", "ars_e2e")
+# The algorithms that can start from another run's network (`initial_network`), and the runs
+# whose checkpoints hold one.
+INIT_FROM_ALGOS = ("ars", "ars_e2e", "piars")
+INIT_FROM_SOURCES = ("ars", "ars_e2e", "piars")
+
+
+def initial_network(run_dir: Path | str, algo: str) -> dict[str, Any]:
+    """What ``init_from=RUN_DIR`` starts a run of `algo` from: the network (``policy``) and the
+    ARS observation normaliser (``normalizer``, None without one) of RUN_DIR's newest
+    checkpoint. One-line errors name init_from."""
+    try:
+        source = read_run_config(run_dir)
+        found = list_checkpoints(Path(run_dir) / "checkpoints")
+        if not found:
+            raise CheckpointError(f"no checkpoint in {str(Path(run_dir) / 'checkpoints')!r}")
+        iteration, checkpoint = found[-1]
+        state = load_checkpoint(checkpoint)["state"]["algorithm"]
+    except (ConfigError, CheckpointError) as exc:
+        raise ConfigError(f"init_from={str(run_dir)!r}: {exc}") from None
+    if "policy" not in state:
+        raise ConfigError(f"init_from={str(run_dir)!r}: algo={source.algo} keeps no network "
+                          f"to start from (allowed: a run of {', '.join(INIT_FROM_SOURCES)})")
+    if algo not in INIT_FROM_ALGOS:
+        raise ConfigError(f"init_from is not supported by algo={algo} "
+                          f"(allowed: {', '.join(INIT_FROM_ALGOS)})")
+    normalizer = state.get("normalizer") if uses_normalization(source.ars.variant) else None
+    return {"policy": state["policy"], "normalizer": normalizer, "algo": source.algo,
+            "env_id": source.env.id, "checkpoint": str(checkpoint), "iteration": iteration}
 
 
 def read_run_config(run_dir: Path | str) -> Config:

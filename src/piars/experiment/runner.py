@@ -39,6 +39,7 @@ from piars.experiment.checkpoint import (
 from piars.experiment.logger import RunLogger, read_metrics
 from piars.experiment.plots import plot_learning_curve
 from piars.experiment.progress import Budget, Progress
+from piars.experiment.run_folder import initial_network
 from piars.extras import MissingExtraError, installed, missing_message
 from piars.runtime.backends import Backend
 from piars.runtime.noise import STREAM_EVAL, derive_seed
@@ -92,9 +93,12 @@ def warm_kernels(cfg: Config) -> None:
     run_workload([cfg.env.id], [engine], steps=2)
 
 
-def preflight(cfg: Config) -> None:
-    """What can fail after the run folder is written, checked before it is: the backend's
-    package (the Ray backend starts with the first rollouts)."""
+def preflight(cfg: Config, resume: bool = False) -> None:
+    """What can fail after the run folder is written, checked before it is: the network a
+    fresh start begins from (``init_from``), the backend's package (the Ray backend starts
+    with the first rollouts)."""
+    if cfg.init_from is not None and not resume:
+        initial_network(cfg.init_from, cfg.algo)
     if "backend" in IGNORED_SECTIONS.get(cfg.algo, ()):
         return  # (SAC steps its one environment in this process)
     if cfg.backend.name == "ray" and not installed("ray"):
@@ -142,6 +146,8 @@ class Runner:
         # False from the start of an iteration until its row is logged: a checkpoint written
         # then would mix two iterations
         self._consistent = True
+        # init_from is read at the first iteration of a fresh start (a resume has its own)
+        self._started = False
 
     # ------------------------------------------------------------ budgets
 
@@ -207,8 +213,24 @@ class Runner:
 
     # ------------------------------------------------------------ one iteration
 
+    def start(self) -> None:
+        """Before the first iteration of a fresh start: take ``init_from``'s network."""
+        if self._started:
+            return
+        self._started = True
+        if self.cfg.init_from is None or self.iteration > 0:
+            return
+        network = initial_network(self.cfg.init_from, self.cfg.algo)
+        self.algorithm.start_from(network)
+        trained_on = ("" if network["env_id"] == self.cfg.env.id
+                      else f"; it was trained on {network['env_id']}, this run on "
+                           f"{self.cfg.env.id}")
+        print(f"starting from the network of {network['checkpoint']} ({network['algo']}, "
+              f"iteration {network['iteration']}){trained_on}", file=sys.stderr)
+
     def iterate(self) -> dict[str, float]:
         """One training iteration and, when due, an evaluation; returns its metrics row."""
+        self.start()
         t0 = time.perf_counter()
         it = self.iteration + 1
         counters = Counters(it, self.episodes, self.env_steps)
@@ -276,6 +298,7 @@ class Runner:
             raise ValueError("resume needs a run folder")
         payload = load_checkpoint(latest_checkpoint(self.run_dir), self.cfg.algo, side=True)
         self.load_state_dict(payload["state"])
+        self._started = True  # the checkpoint holds the network init_from once gave
         return self.iteration
 
     def _save_and_plot(self) -> None:
@@ -300,6 +323,8 @@ class Runner:
             # a terminated run saves its last complete iteration, like Ctrl-C
             signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
         try:
+            if not resumed:
+                self.start()
             if (not resumed and self.iteration == 0 and self.cfg.eval.at_start
                     and self.cfg.eval.episodes > 0):
                 self._evaluate_initial_policy()
@@ -340,7 +365,7 @@ def train_run_folder(cfg: Config, run_dir: Path, resume: bool) -> int:
     """Train (or resume) the run in `run_dir`, reporting on the terminal; the exit code
     (0 done, 130 interrupted, 1 disk full). A folder that a failed start left (`failed_start`)
     is started again, whether resumed or not."""
-    preflight(cfg)
+    preflight(cfg, resume)
     warm_kernels(cfg)
     if failed_start(run_dir):
         print(f"{run_dir} holds a run that stopped before its first iteration: starting it "
