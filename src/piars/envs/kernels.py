@@ -23,6 +23,8 @@ import numpy as np
 from numba.core import event
 from numba.core.registry import CPUDispatcher
 
+from piars.envs.physics import ENGINES
+
 NOTICE = ("piars: compiling the simulator's numba kernels (once after installing or updating "
           "piars; later processes load them from numba's cache)")
 
@@ -131,8 +133,6 @@ def piars_tasks() -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from piars.envs.physics import ENGINES
-
     parser = argparse.ArgumentParser(description="Compile every piars kernel into numba's "
                                                  "cache (every task, both engines).")
     parser.add_argument("--engines", nargs="+", choices=ENGINES, default=list(ENGINES))
