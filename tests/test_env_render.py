@@ -130,3 +130,40 @@ def test_import_piars_leaves_the_opengl_backend_to_the_user():
     assert _mujoco_gl_after("import os, piars.envs.physics", {}) == "egl"
     assert _mujoco_gl_after("import os, piars.envs.physics", {"DISPLAY": ":0"}) == "None"
     assert _mujoco_gl_after("import os, piars.envs.physics", {"MUJOCO_GL": "osmesa"}) == "osmesa"
+
+
+def test_mujoco_videos_draw_the_robot_s_meshes_without_touching_the_simulation():
+    import mujoco
+
+    from piars.envs.physics.mujoco_laikago import VISUAL_GEOM_GROUP
+
+    filmed = gym.make("piars/FourStoneCourse-v1", render_mode="rgb_array", engine="mujoco")
+    plain = gym.make("piars/FourStoneCourse-v1", engine="mujoco")
+    try:
+        (obs_f, _), (obs_p, _) = filmed.reset(seed=3), plain.reset(seed=3)
+        action = np.full(20, 0.1, dtype=np.float32)
+        for _ in range(5):
+            filmed.render()
+            obs_f, *_ = filmed.step(action)
+            obs_p, *_ = plain.step(action)
+        for key in obs_p:  # drawing a frame changes nothing that is simulated
+            np.testing.assert_array_equal(obs_f[key], obs_p[key])
+        world = filmed.unwrapped.world
+        simulated = world.model
+        video = world._video.posed(world._spec, simulated, world.data)[0]
+        assert not (simulated.geom_type == mujoco.mjtGeom.mjGEOM_MESH).any()
+        meshes = video.geom_type == mujoco.mjtGeom.mjGEOM_MESH
+        assert meshes.sum() == 13  # the chassis, and a hip motor, thigh and shank per leg
+        assert (video.geom_contype[meshes] == 0).all()
+        assert (video.geom_conaffinity[meshes] == 0).all()
+        assert (video.geom_group[meshes] == VISUAL_GEOM_GROUP).all()
+        # the meshes weigh nothing (the episode's randomisation scales the simulated copy)
+        np.testing.assert_array_equal(video.body_mass, world._nominal_mass)
+        np.testing.assert_array_equal(video.body_inertia, world._nominal_inertia)
+        # the robot's pixels are its meshes' (the collision boxes are not drawn)
+        base = filmed.unwrapped
+        _, robot = base.camera_image(base.video_view(), robot_mask=True)
+        assert robot.sum() >= 500
+    finally:
+        filmed.close()
+        plain.close()

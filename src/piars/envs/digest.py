@@ -33,18 +33,22 @@ DIGEST_TASKS = ("piars/UnevenSteppingStones-v0", "piars/QuincuncialPiles-v0",
 
 
 def trajectory_digest(tasks: tuple[str, ...] | list[str], engine: str, episodes: int,
-                      steps: int) -> tuple[str, int]:
+                      steps: int, film: bool = False) -> tuple[str, int]:
     """(sha256 hex digest, policy steps taken) of `episodes` episodes of at most `steps` steps
-    per task, reset seeds 0, 1, ..., actions uniform in [-0.6, 0.6] from generator seed 5."""
+    per task, reset seeds 0, 1, ..., actions uniform in [-0.6, 0.6] from generator seed 5.
+    ``film`` renders a video frame before every step (the frames are not hashed): the digest
+    must be the unfilmed one, as drawing changes nothing that is simulated."""
     h = hashlib.sha256()
     total = 0
     for task in tasks:
-        env = gym.make(task, engine=engine)
+        env = gym.make(task, engine=engine, render_mode="rgb_array" if film else None)
         rng = np.random.default_rng(5)
         for episode in range(episodes):
             env.reset(seed=episode)
             for _ in range(steps):
                 action = rng.uniform(-0.6, 0.6, env.action_space.shape).astype(np.float32)
+                if film:
+                    env.render()
                 obs, reward, terminated, truncated, info = env.step(action)
                 for key in sorted(obs):
                     h.update(np.ascontiguousarray(obs[key]).tobytes())
@@ -64,9 +68,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--engine", default="mujoco", choices=ENGINES)
     parser.add_argument("--episodes", type=int, default=2)
     parser.add_argument("--steps", type=int, default=120, help="policy steps per episode at most")
+    parser.add_argument("--film", action="store_true", help="render a frame before each step")
     args = parser.parse_args(argv)
-    value, total = trajectory_digest(args.tasks, args.engine, args.episodes, args.steps)
-    print(f"RESULT digest={value} steps={total} engine={args.engine}")
+    value, total = trajectory_digest(args.tasks, args.engine, args.episodes, args.steps,
+                                     args.film)
+    print(f"RESULT digest={value} steps={total} engine={args.engine}"
+          + (" filmed" if args.film else ""))
 
 
 if __name__ == "__main__":

@@ -38,7 +38,7 @@ def make_world(engine: str, physics: PhysicsSettings, lores_visuals: bool = True
         # Local imports: each engine loads only when it is used.
         from piars.envs.physics.mujoco_world import MuJoCoWorld
 
-        return MuJoCoWorld(physics)
+        return MuJoCoWorld(physics, lores_visuals=lores_visuals)
     # Local import: PyBullet loads only when a PyBullet world is made.
     from piars.envs.physics.pybullet_world import PyBulletWorld
 

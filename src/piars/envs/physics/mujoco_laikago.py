@@ -14,12 +14,18 @@ joint axes, joint offsets and the toe spheres are the URDF's, to the digit. What
 
 The model is built once per process and kept as MJCF text; every reset parses that text into a
 fresh `MjSpec`, adds the terrain and compiles (a few milliseconds, no mesh files involved).
+
+Videos draw the robot's own visual meshes instead (`add_visuals`): the URDF's textured OBJ
+meshes, as PyBullet draws them, added to a copy of an episode's model that only the video
+renderer uses (`mujoco_video`), so the model that is simulated never holds a mesh.
 """
 
 from __future__ import annotations
 
 import functools
 import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -27,7 +33,11 @@ import pybullet_data
 
 from piars.envs.robot.motor import NUM_MOTORS
 
-URDF_FILE = os.path.join(pybullet_data.getDataPath(), "laikago", "laikago_toes_zup.urdf")
+LAIKAGO_DIR = os.path.join(pybullet_data.getDataPath(), "laikago")
+URDF_FILE = os.path.join(LAIKAGO_DIR, "laikago_toes_zup.urdf")
+# The same robot with low-poly visual meshes (PyBullet's default, `lores_visuals`).
+URDF_LORES_FILE = os.path.join(LAIKAGO_DIR, "laikago_toes_zup_lores.urdf")
+TEXTURE_FILE = os.path.join(LAIKAGO_DIR, "laikago_tex.jpg")  # the meshes' map_Kd
 LEG_NAMES = ("FR", "FL", "RR", "RL")
 # URDF joint names in motor order (abduction, hip, knee per leg).
 JOINT_NAMES = tuple(
@@ -46,6 +56,93 @@ TOE_OFFSET_SHANK_M = (0.0, -0.25, -0.022)  # the toe link's origin in the shank 
 SHANK_RADIUS_M = 0.015
 TOE_CONTACT_MARGIN_M = 0.002
 TERRAIN_GEOM_GROUP = 0
+# The visual meshes: a group that neither the depth cameras' rays nor contacts use; the video
+# renderer draws it and hides ROBOT_GEOM_GROUP's collision primitives.
+VISUAL_GEOM_GROUP = 2
+VISUAL_MATERIAL = "laikago_visual"
+
+
+@dataclass(frozen=True)
+class VisualMesh:
+    """One ``<visual>`` mesh of the URDF: its link (a body of the model), file and origin."""
+
+    body: str
+    file: str
+    pos: tuple[float, float, float]
+    quat_wxyz: tuple[float, float, float, float]
+
+
+@functools.cache
+def visual_meshes(lores: bool = True) -> tuple[VisualMesh, ...]:
+    """The URDF's visual meshes, read from its XML (MuJoCo's URDF import keeps only one kind of
+    geom per link, and the model keeps the collision ones)."""
+    urdf = URDF_LORES_FILE if lores else URDF_FILE
+    meshes = []
+    for link in ET.parse(urdf).getroot().iter("link"):
+        for visual in link.findall("visual"):
+            mesh = visual.find("geometry/mesh")
+            if mesh is None:
+                continue  # the toes' visuals are spheres of radius 0
+            origin = visual.find("origin")
+            xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None
+                                      else "0 0 0").split()]
+            rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None
+                                      else "0 0 0").split()]
+            quat = np.zeros(4)
+            # URDF's roll-pitch-yaw turns about the fixed x, y, z axes in that order
+            mujoco.mju_euler2Quat(quat, np.array(rpy), "XYZ")
+            meshes.append(VisualMesh(link.get("name"), os.path.join(LAIKAGO_DIR,
+                                                                    mesh.get("filename")),
+                                     tuple(xyz), tuple(quat.tolist())))
+    return tuple(meshes)
+
+
+@functools.cache
+def _texture_rgb() -> np.ndarray:
+    """The meshes' texture as RGB rows (MuJoCo reads PNG files; this one is a JPEG)."""
+    import cv2
+
+    bgr = cv2.imread(TEXTURE_FILE, cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise RuntimeError(f"cannot read the Laikago texture {TEXTURE_FILE}")
+    return np.ascontiguousarray(bgr[..., ::-1])
+
+
+def add_visuals(spec: mujoco.MjSpec, prefix: str, lores: bool = True) -> None:
+    """Add the robot's textured visual meshes to ``spec``, which holds the robot's bodies under
+    ``prefix``. Visual only: contype and conaffinity 0, no mass (the bodies' inertials are the
+    URDF's, given explicitly), a group no depth camera casts rays at."""
+    rgb = _texture_rgb()
+    texture = spec.add_texture()
+    texture.name = VISUAL_MATERIAL
+    texture.type = mujoco.mjtTexture.mjTEXTURE_2D
+    texture.height, texture.width, texture.nchannel = rgb.shape
+    texture.data = rgb.tobytes()
+    material = spec.add_material()
+    material.name = VISUAL_MATERIAL
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = VISUAL_MATERIAL
+    material.specular = 0.3
+    material.shininess = 0.3
+    files: dict[str, str] = {}
+    for visual in visual_meshes(lores):
+        if visual.file not in files:
+            mesh = spec.add_mesh()
+            mesh.name = f"{prefix}visual_{len(files)}"
+            mesh.file = visual.file
+            # the inertia of a surface: some of these meshes are not closed
+            mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+            files[visual.file] = mesh.name
+        geom = spec.body(prefix + visual.body).add_geom()
+        geom.type = mujoco.mjtGeom.mjGEOM_MESH
+        geom.meshname = files[visual.file]
+        geom.pos = list(visual.pos)
+        geom.quat = list(visual.quat_wxyz)
+        geom.material = VISUAL_MATERIAL
+        geom.rgba = [1.0, 1.0, 1.0, 1.0]
+        geom.contype = 0
+        geom.conaffinity = 0
+        geom.group = VISUAL_GEOM_GROUP
+        geom.mass = 0.0
 
 
 def _quat_rotate(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -118,7 +215,8 @@ def robot_mjcf() -> str:
             geom.contype = ROBOT_CONTYPE
             geom.conaffinity = ROBOT_CONAFFINITY
             geom.group = ROBOT_GEOM_GROUP
-            # Videos only: an orange chassis and thighs, dark shanks and toes.
+            # Where this model itself is drawn (MuJoCo's viewer): an orange chassis and
+            # thighs, dark shanks and toes. Videos draw the meshes instead (add_visuals).
             dark = body.name.endswith(("lower_leg", "hip_motor")) or body.name.startswith("toe")
             geom.rgba = [0.15, 0.15, 0.15, 1.0] if dark else [0.9, 0.5, 0.15, 1.0]
     for joint_name in JOINT_NAMES:

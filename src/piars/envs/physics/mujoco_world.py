@@ -60,6 +60,7 @@ import numpy as np
 
 import piars.envs.physics.mujoco_laikago as laikago_model
 import piars.envs.physics.raycast as raycast
+from piars.envs.physics.mujoco_video import FLOOR_GEOM, VideoModel
 from piars.envs.physics.settings import PhysicsSettings
 from piars.envs.physics.world import DepthView, MotorCommand
 from piars.envs.robot.motor import NUM_MOTORS
@@ -179,7 +180,7 @@ class MuJoCoWorld:
 
     engine = "mujoco"
 
-    def __init__(self, physics: PhysicsSettings) -> None:
+    def __init__(self, physics: PhysicsSettings, lores_visuals: bool = True) -> None:
         self.physics = physics
         self.time_step_s = physics.time_step_s
         self.model: mujoco.MjModel | None = None
@@ -188,6 +189,8 @@ class MuJoCoWorld:
         self._closed = False
         self._renderer: mujoco.Renderer | None = None
         self._renderer_model: mujoco.MjModel | None = None
+        # What the videos draw: this episode's model with meshes, lights and textures.
+        self._video = VideoModel(ROBOT_PREFIX, lores_visuals)
         self._moving: list[MovingBox] = []
         self._time_s = 0.0
         self._torque_limit_nm = 30.0
@@ -229,8 +232,9 @@ class MuJoCoWorld:
         self._standing_q = None
         self._robot_pose = None
 
-    def _add_box_geom(self, parent, box: Box, centre=None) -> None:
+    def _add_box_geom(self, parent, box: Box, centre=None, name: str = "") -> None:
         geom = parent.add_geom()
+        geom.name = name
         geom.type = mujoco.mjtGeom.mjGEOM_BOX
         geom.size = list(box.half_extents_m)
         geom.pos = list(box.centre_world_m if centre is None else centre)
@@ -244,6 +248,7 @@ class MuJoCoWorld:
 
     def add_ground_plane(self, friction: float) -> None:
         geom = self._spec.worldbody.add_geom()
+        geom.name = FLOOR_GEOM
         geom.type = mujoco.mjtGeom.mjGEOM_PLANE
         geom.size = [0.0, 0.0, 1.0]  # infinite
         geom.friction = [friction, 0.005, 0.0001]
@@ -255,7 +260,7 @@ class MuJoCoWorld:
 
     def add_terrain(self, layout: TerrainLayout) -> None:
         world = self._spec.worldbody
-        self._add_box_geom(world, layout.floor)
+        self._add_box_geom(world, layout.floor, name=FLOOR_GEOM)
         for box in layout.boxes:
             self._add_box_geom(world, box)
         kp = MOVING_MASS_KG * PLATFORM_SERVO_OMEGA_RADPS ** 2
@@ -616,8 +621,9 @@ class MuJoCoWorld:
 
     def _update_render_scene(self, eye_world, target_world, up_world, fov_deg: float,
                              width_px: int, height_px: int) -> mujoco.Renderer:
+        model, data = self._video.posed(self._spec, self.model, self.data)
         if self._renderer is None or self._renderer.width != width_px or (
-                self._renderer.height != height_px) or self._renderer_model is not self.model:
+                self._renderer.height != height_px) or self._renderer_model is not model:
             if self._renderer is not None:
                 self._renderer.close()
             backend = os.environ.get("MUJOCO_GL", "")
@@ -625,8 +631,8 @@ class MuJoCoWorld:
                 # Without a display GLFW would abort the process instead of raising.
                 raise RuntimeError(f"MuJoCo videos need MUJOCO_GL=egl or osmesa without a "
                                    f"display, got MUJOCO_GL={backend!r}")
-            self._renderer = mujoco.Renderer(self.model, height_px, width_px)
-            self._renderer_model = self.model
+            self._renderer = mujoco.Renderer(model, height_px, width_px)
+            self._renderer_model = model
         cam = mujoco.MjvCamera()
         eye = np.asarray(eye_world, dtype=np.float64)
         target = np.asarray(target_world, dtype=np.float64)
@@ -640,8 +646,8 @@ class MuJoCoWorld:
         else:
             cam.azimuth = math.degrees(math.atan2(-offset[1], -offset[0]))
         cam.elevation = math.degrees(math.asin(-offset[2] / cam.distance))
-        self.model.vis.global_.fovy = fov_deg
-        self._renderer.update_scene(self.data, cam)
+        model.vis.global_.fovy = fov_deg
+        self._renderer.update_scene(data, cam, self._video.option)
         return self._renderer
 
     def render_rgb(self, eye_world, target_world, up_world, fov_deg: float, width_px: int,
@@ -660,7 +666,8 @@ class MuJoCoWorld:
         finally:
             renderer.disable_segmentation_rendering()
         ids, types = seg[..., 0], seg[..., 1]
-        robot_geoms = np.flatnonzero(self._robot_geom)
+        robot_geoms = np.flatnonzero(np.isin(self._renderer_model.geom_bodyid,
+                                             self._robot_bodies))
         return (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & np.isin(ids, robot_geoms)
 
     # ---------------------------------------------------------------- misc
@@ -672,6 +679,7 @@ class MuJoCoWorld:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self._video.close()
         self._closed = True
         self.model = None
         self.data = None
