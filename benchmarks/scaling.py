@@ -12,7 +12,7 @@ Prints:
    sum, against the 1024 x 600k matrix that explicit directions would need;
 4. resident memory (VmRSS) over 1000 iterations of a fast environment (Pendulum-v1, horizon
    5, serial, with a run folder: metrics, TensorBoard, checkpoints), which must stay flat;
-5. the measured cost of one piars/UnevenSteppingStones-v0 step, reset and full episode, and from
+5. the measured cost of one piars/UnevenSteppingStones-v1 step, reset and full episode, and from
    it the core-hours of one iteration of `--directions` directions (and the workers that make
    its rollouts take a minute) and of one paper-scale trial (the paper's 2M-episode budget, and
    the upper bound 1024 directions x 2 signs x 4000 iterations), every episode at full length.
@@ -167,12 +167,53 @@ def resident_memory(iterations: int) -> None:
                   f"{wall:.1f} s", flush=True)
 
 
+# The paper's trial sizes in episodes (figure 5): its ~2M-episode budget, and the upper bound.
+TRIAL_BUDGETS = (("the paper's budget of about 2M episodes per trial", 2_000_000),
+                 ("upper bound: 1024 directions x 2 signs x 4000 iterations", 1024 * 2 * 4000))
+
+
+def sizing_table(step_ms: float, reset_s: float, episode_steps: int, directions: int,
+                 trials: int = 30) -> str:
+    """docs/CLUSTER.md's sizing table (markdown) from figure 5's printed measurements: every
+    figure of the guide's sizing is this arithmetic on the benchmark's output, so that the
+    guide and a rerun cannot disagree (tests/test_docs_figures.py checks it)."""
+    episode_s = reset_s + episode_steps * step_ms / 1000
+    episodes = 2 * directions
+    iteration_s = episodes * episode_s
+    minute_workers = math.ceil(iteration_s / 60)
+    per_worker = math.ceil(episodes / minute_workers) if minute_workers <= episodes else 1
+    budget, upper = (n for _, n in TRIAL_BUDGETS)
+    rows = [
+        ("E, one full-length episode", f"{reset_s:.3f} s + {episode_steps} x {step_ms:.3f} ms",
+         f"{episode_s:.2f} core-s"),
+        ("one iteration's rollouts", f"{episodes} episodes x E",
+         f"{iteration_s:,.0f} core-s = {iteration_s / 3600:.2f} core-hours"),
+        ("rollout time of an iteration on W workers", f"{episodes} x E / W",
+         f"{iteration_s / 3600:.2f} h / W"),
+        ("workers for a one-minute iteration, by core-seconds", "ceil(2N x E / 60 s)",
+         f"{minute_workers:,}"),
+        ("the same in whole episodes (an episode runs on one worker)",
+         f"ceil({episodes} / {minute_workers:,}) = {per_worker} episodes per worker",
+         f"{per_worker} x E = {per_worker * episode_s:.0f} s per iteration"),
+        ("one trial, the paper's 2M-episode budget", f"{budget:,} x E",
+         f"{budget * episode_s / 3600:,.0f} core-hours ({math.ceil(budget / episodes)} "
+         f"iterations)"),
+        (f"the paper's {trials} trials", f"{trials} x {budget * episode_s / 3600:,.0f}",
+         f"{trials * budget * episode_s / 3600:,.0f} core-hours"),
+        ("upper bound, 4000 iterations", f"{upper:,} x E",
+         f"{upper * episode_s / 3600:,.0f} core-hours"),
+    ]
+    lines = ["| quantity | arithmetic | value |", "|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
+    return "\n".join(lines)
+
+
 def trial_cost(steps: int, directions: int) -> None:
     import gymnasium as gym
 
     import piars  # noqa: F401
 
-    env = gym.make("piars/UnevenSteppingStones-v0", disable_env_checker=True)
+    env = gym.make("piars/UnevenSteppingStones-v1", disable_env_checker=True)
     base = env.unwrapped
     episode_steps = round(base.config.time_limit_s / base.config.policy_dt_s)
     rng = np.random.default_rng(0)
@@ -198,25 +239,14 @@ def trial_cost(steps: int, directions: int) -> None:
     step_s = (time.process_time() - t0) / timed
     step_wall_s = (time.perf_counter() - wall0) / timed
     env.close()
-    episode_s = reset_s + episode_steps * step_s
-    print(f"5. piars/UnevenSteppingStones-v0, CPU time: {1000 * step_s:.1f} ms per step "
-          f"({timed} steps; wall {1000 * step_wall_s:.1f} ms), reset {reset_s:.2f} s (first in "
-          f"the process {first_reset_s:.2f} s), {episode_steps} steps per full episode = "
-          f"{episode_s:.1f} core-s per episode")
-    episodes_per_iteration = 2 * directions
-    iteration_core_s = episodes_per_iteration * episode_s
-    minute_workers = math.ceil(iteration_core_s / 60)
-    if minute_workers <= episodes_per_iteration:
-        workers = f"{minute_workers:,} workers make its rollouts take a minute"
-    else:  # an episode runs on one worker: more workers than episodes sit idle
-        workers = (f"one episode alone takes {episode_s:.0f} s, so no worker count makes them "
-                   f"take a minute; {episodes_per_iteration} workers take {episode_s:.0f} s")
-    print(f"   one iteration of {directions} directions: {episodes_per_iteration} episodes = "
-          f"{iteration_core_s / 3600:.1f} core-hours at full length; {workers}")
-    for label, episodes in (("2M-episode budget (the paper's trial)", 2_000_000),
-                            ("1024 dirs x 2 signs x 4000 iterations", 1024 * 2 * 4000)):
-        print(f"   {label}: {episodes:,} episodes = {episodes * episode_s / 3600:,.0f} "
-              f"core-hours at full length", flush=True)
+    # every later figure is computed from the values as printed, so the docs can be checked
+    step_ms, reset_s = round(1000 * step_s, 3), round(reset_s, 3)
+    print(f"5. piars/UnevenSteppingStones-v1 ({base.engine}), CPU time: {step_ms:.3f} ms per "
+          f"step ({timed} steps; wall {1000 * step_wall_s:.3f} ms), reset {reset_s:.3f} s "
+          f"(first in the process {first_reset_s:.2f} s), {episode_steps} steps per full "
+          f"episode, {directions} directions per iteration; sizing (every episode at full "
+          f"length):")
+    print(sizing_table(step_ms, reset_s, episode_steps, directions), flush=True)
 
 
 def main() -> None:
