@@ -6,8 +6,17 @@
 `piars.sb3.PIARSEncoderExtractor` is phi of PI-ARS (one 3x3 CNN per depth camera, proprio,
 linear 128 tanh); `VecNormalize` normalises the observations with running statistics, as the
 paper normalises its inputs. The model and the normaliser statistics are saved to --out.
-One environment step costs 88 ms of one core (benchmarks/scaling.py, figure 5, in
-docs/CLUSTER.md), so 20,000 steps are 20,000 x 88 ms = 29 core-minutes of simulation.
+What it costs (2-core development machine shared with other long jobs, load average 6):
+one environment step is 1.6 ms of one core (`benchmarks/scaling.py --only 5`, figure 5, in
+docs/CLUSTER.md), so 20,000 steps are 20,000 x 1.6 ms = 32 core-seconds of simulation; PPO's
+own work dominates:
+
+    OPENBLAS_NUM_THREADS=1 /usr/bin/time python examples/ppo_stepping_stones.py --timesteps 2048
+
+(2 environment processes, the default) ran at 29 steps/s (SB3's `time/fps`: 2,048 steps in 68
+s), 107 s of wall time in all with the start-up, 90 core-seconds (44 ms per step, 1.6 of them
+the environment's). The default 20,000 steps take 12-16 minutes at that rate (the command above
+with 20,000 was at 21 steps/s after 4,096 steps, when it was stopped).
 """
 
 from __future__ import annotations
@@ -29,7 +38,7 @@ def make_env(seconds: float):
     def build() -> gym.Env:
         importlib.import_module("piars")  # registers the ids in a fresh subprocess too
         # Monitor records each episode's return and length, which SB3 logs (ep_rew_mean)
-        return Monitor(gym.make("piars/UnevenSteppingStones-v0", time_limit_s=seconds))
+        return Monitor(gym.make("piars/UnevenSteppingStones-v1", time_limit_s=seconds))
     return build
 
 
