@@ -126,7 +126,11 @@ def test_print_config_prints_the_resolved_config_and_trains_nothing(preset, tmp_
     assert main(["train", "--preset", preset, "--print-config", "seed=7", "--workers", "3"]) == 0
     out = capsys.readouterr().out
     data = yaml.safe_load(out)
-    assert data["seed"] == 7 and data["backend"]["workers"] == 3
+    assert data["seed"] == 7
+    # SAC and PI-SAC read no backend section, so their dump leaves it out
+    assert ("backend" in data) == (preset == "piars_quick")
+    if "backend" in data:
+        assert data["backend"]["workers"] == 3
     assert out == dump_config(load_config(preset, overrides=["seed=7", "backend.workers=3"]))
     assert not (tmp_path / "runs").exists()
 
