@@ -127,8 +127,8 @@ def test_a_packaged_policy_acts_and_evaluates_like_its_run(trained_run, tmp_path
     dest = package_policy(run_dir, "tiny_stones", root=root, info={"measured": "in a test"},
                           description="seed 0 of a test run")
     (slim,) = (dest / "checkpoints").glob("*.pt")
-    full = sorted((run_dir / "checkpoints").glob("*.pt"))[-1]
-    assert slim.stat().st_size < full.stat().st_size / 2  # no replay, optimiser or PI nets
+    full = sorted((run_dir / "checkpoints").glob("ckpt_*.pt"))[-1]
+    assert slim.stat().st_size < full.stat().st_size / 2  # no optimiser or PI nets (nor replay)
     assert available(root) == ["tiny_stones"]
     assert metadata("tiny_stones", root)["measured"] == "in a test"
     shipped_config = yaml.safe_load((dest / "config.yaml").read_text())
