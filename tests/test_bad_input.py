@@ -113,7 +113,7 @@ CASES: list[tuple[str, list[str], str]] = [
     ("override-into-a-value", ["--preset", PRESET, "ars.num_directions.x=3"],
      "piars: error: override 'ars.num_directions.x': ars.num_directions is not a section"),
     ("unknown-flag", ["--preset", PRESET, "--frobnicate"],
-     "piars: error: unrecognized argument: --frobnicate"),
+     "piars train: error: unrecognized argument: --frobnicate"),
     ("preset-and-config", ["--preset", PRESET, "--config", "{tmp}/bad.yaml"],
      "piars train: error: argument --config: not allowed with argument --preset"),
     ("run-dir-not-empty", ["--preset", PRESET, "--run-dir", "{tmp}/full"],
@@ -127,8 +127,7 @@ CASES: list[tuple[str, list[str], str]] = [
     ("resume-changes-algorithm", ["--resume", "{tmp}/nockpt", "ars.step_size=0.1"],
      "piars: error: override 'ars.step_size' cannot change on --resume "
      "(allowed: train.*, backend.*)"),
-    ("resume-without-checkpoint", ["--resume", "{tmp}/nockpt"],
-     "piars: error: --resume '{tmp}/nockpt': no checkpoint in '{tmp}/nockpt/checkpoints'"),
+    # (--resume of a run folder without a checkpoint starts that run again: tests/test_cli.py)
 ]
 
 
