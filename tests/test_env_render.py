@@ -132,6 +132,22 @@ def test_import_piars_leaves_the_opengl_backend_to_the_user():
     assert _mujoco_gl_after("import os, piars.envs.physics", {"MUJOCO_GL": "osmesa"}) == "osmesa"
 
 
+def test_a_video_is_refused_in_one_line_when_mujoco_was_imported_with_glfw_and_no_display():
+    # mujoco fixes its OpenGL backend at its own import: imported first, without MUJOCO_GL or a
+    # display, it picked GLFW, which would abort the process at the first frame
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")}
+    code = ("import mujoco, gymnasium as gym, piars\n"
+            "env = gym.make('piars/FlatGround-v0', render_mode='rgb_array')\n"
+            "env.reset(seed=0)\n"
+            "try:\n    env.render()\nexcept RuntimeError as exc:\n    print('refused:', exc)\n")
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          timeout=300, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "refused: MuJoCo videos need MUJOCO_GL=egl or osmesa without a display" in done.stdout
+    assert "set MUJOCO_GL=egl before anything imports mujoco" in done.stdout
+
+
 def test_mujoco_videos_draw_the_robot_s_meshes_without_touching_the_simulation():
     import mujoco
 

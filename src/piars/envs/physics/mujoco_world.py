@@ -51,7 +51,6 @@ standing robot by friction, as the constraint-driven platforms of the PyBullet w
 from __future__ import annotations
 
 import math
-import os
 
 # MUJOCO_GL: the package's __init__ chose EGL before this import if there is no display.
 import mujoco
@@ -60,6 +59,7 @@ import numpy as np
 
 import piars.envs.physics.mujoco_laikago as laikago_model
 import piars.envs.physics.raycast as raycast
+from piars.envs.physics.mujoco_gl import headless_gl_problem
 from piars.envs.physics.mujoco_video import FLOOR_GEOM, VideoModel
 from piars.envs.physics.settings import PhysicsSettings
 from piars.envs.physics.world import DepthView, MotorCommand
@@ -626,11 +626,11 @@ class MuJoCoWorld:
                 self._renderer.height != height_px) or self._renderer_model is not model:
             if self._renderer is not None:
                 self._renderer.close()
-            backend = os.environ.get("MUJOCO_GL", "")
-            if backend not in ("egl", "osmesa") and not os.environ.get("DISPLAY"):
-                # Without a display GLFW would abort the process instead of raising.
-                raise RuntimeError(f"MuJoCo videos need MUJOCO_GL=egl or osmesa without a "
-                                   f"display, got MUJOCO_GL={backend!r}")
+            # the backend mujoco chose at its import, which MUJOCO_GL set later cannot change
+            problem = headless_gl_problem(getattr(getattr(mujoco, "GLContext", None),
+                                                  "__module__", ""))
+            if problem:
+                raise RuntimeError(problem)
             self._renderer = mujoco.Renderer(model, height_px, width_px)
             self._renderer_model = model
         cam = mujoco.MjvCamera()
