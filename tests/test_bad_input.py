@@ -127,7 +127,8 @@ CASES: list[tuple[str, list[str], str]] = [
     ("resume-changes-algorithm", ["--resume", "{tmp}/nockpt", "ars.step_size=0.1"],
      "piars: error: override 'ars.step_size' cannot change on --resume "
      "(allowed: train.*, backend.*)"),
-    # (--resume of a run folder without a checkpoint starts that run again: tests/test_cli.py)
+    ("resume-without-checkpoint", ["--resume", "{tmp}/nockpt"],
+     "piars: error: --resume '{tmp}/nockpt': no checkpoint in '{tmp}/nockpt/checkpoints'"),
 ]
 
 
@@ -141,6 +142,8 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "empty").mkdir()
     (tmp_path / "nockpt").mkdir()
     (tmp_path / "nockpt" / "config.yaml").write_text("algo: ars\nenv:\n  id: Swimmer-v5\n")
+    # A row logged, yet no checkpoint: not a failed start, which --resume would start again.
+    (tmp_path / "nockpt" / "metrics.csv").write_text("iteration,episodes\n1,8\n")
     monkeypatch.chdir(tmp_path)  # nothing may land in the repository's runs/
     return tmp_path
 

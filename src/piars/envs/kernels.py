@@ -23,8 +23,6 @@ import numpy as np
 from numba.core import event
 from numba.core.registry import CPUDispatcher
 
-from piars.envs.physics import ENGINES
-
 NOTICE = ("piars: compiling the simulator's numba kernels (once after installing or updating "
           "piars; later processes load them from numba's cache)")
 
@@ -133,6 +131,10 @@ def piars_tasks() -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # Here, not at the top: locomotion_env imports this module for install_notice, and the
+    # physics package it would load is only needed by the command line.
+    from piars.envs.physics import ENGINES
+
     parser = argparse.ArgumentParser(description="Compile every piars kernel into numba's "
                                                  "cache (every task, both engines).")
     parser.add_argument("--engines", nargs="+", choices=ENGINES, default=list(ENGINES))
