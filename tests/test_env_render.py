@@ -130,3 +130,56 @@ def test_import_piars_leaves_the_opengl_backend_to_the_user():
     assert _mujoco_gl_after("import os, piars.envs.physics", {}) == "egl"
     assert _mujoco_gl_after("import os, piars.envs.physics", {"DISPLAY": ":0"}) == "None"
     assert _mujoco_gl_after("import os, piars.envs.physics", {"MUJOCO_GL": "osmesa"}) == "osmesa"
+
+
+def test_a_video_is_refused_in_one_line_when_mujoco_was_imported_with_glfw_and_no_display():
+    # mujoco fixes its OpenGL backend at its own import: imported first, without MUJOCO_GL or a
+    # display, it picked GLFW, which would abort the process at the first frame
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")}
+    code = ("import mujoco, gymnasium as gym, piars\n"
+            "env = gym.make('piars/FlatGround-v0', render_mode='rgb_array')\n"
+            "env.reset(seed=0)\n"
+            "try:\n    env.render()\nexcept RuntimeError as exc:\n    print('refused:', exc)\n")
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          timeout=300, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "refused: MuJoCo videos need MUJOCO_GL=egl or osmesa without a display" in done.stdout
+    assert "set MUJOCO_GL=egl before anything imports mujoco" in done.stdout
+
+
+def test_mujoco_videos_draw_the_robot_s_meshes_without_touching_the_simulation():
+    import mujoco
+
+    from piars.envs.physics.mujoco_laikago import VISUAL_GEOM_GROUP
+
+    filmed = gym.make("piars/FourStoneCourse-v1", render_mode="rgb_array", engine="mujoco")
+    plain = gym.make("piars/FourStoneCourse-v1", engine="mujoco")
+    try:
+        (obs_f, _), (obs_p, _) = filmed.reset(seed=3), plain.reset(seed=3)
+        action = np.full(20, 0.1, dtype=np.float32)
+        for _ in range(5):
+            filmed.render()
+            obs_f, *_ = filmed.step(action)
+            obs_p, *_ = plain.step(action)
+        for key in obs_p:  # drawing a frame changes nothing that is simulated
+            np.testing.assert_array_equal(obs_f[key], obs_p[key])
+        world = filmed.unwrapped.world
+        simulated = world.model
+        video = world._video.posed(world._spec, simulated, world.data)[0]
+        assert not (simulated.geom_type == mujoco.mjtGeom.mjGEOM_MESH).any()
+        meshes = video.geom_type == mujoco.mjtGeom.mjGEOM_MESH
+        assert meshes.sum() == 13  # the chassis, and a hip motor, thigh and shank per leg
+        assert (video.geom_contype[meshes] == 0).all()
+        assert (video.geom_conaffinity[meshes] == 0).all()
+        assert (video.geom_group[meshes] == VISUAL_GEOM_GROUP).all()
+        # the meshes weigh nothing (the episode's randomisation scales the simulated copy)
+        np.testing.assert_array_equal(video.body_mass, world._nominal_mass)
+        np.testing.assert_array_equal(video.body_inertia, world._nominal_inertia)
+        # the robot's pixels are its meshes' (the collision boxes are not drawn)
+        base = filmed.unwrapped
+        _, robot = base.camera_image(base.video_view(), robot_mask=True)
+        assert robot.sum() >= 500
+    finally:
+        filmed.close()
+        plain.close()
