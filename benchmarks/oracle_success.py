@@ -39,7 +39,11 @@ import numpy as np  # noqa: E402
 
 from piars.envs import paper_tasks, registered_camera_layout  # noqa: E402
 from piars.envs.locomotion_env import LocomotionEnvConfig  # noqa: E402
-from piars.envs.oracle import SensorLimitedOracle, SteppingStoneOracle  # noqa: E402
+from piars.envs.oracle import (  # noqa: E402
+    OracleParams,
+    SensorLimitedOracle,
+    SteppingStoneOracle,
+)
 from piars.envs.physics import ENGINES  # noqa: E402
 from piars.envs.physics.settings import PhysicsSettings  # noqa: E402
 from piars.envs.sensors.cameras import (  # noqa: E402
@@ -73,12 +77,14 @@ def sensor_cameras(course: str, front_pitch_deg: float | None = None,
     return front, belly
 
 
-def make_policy(name: str, course: str, cameras: tuple[DepthCamera, ...]):
-    """``act(env)`` for a policy name; the sensor oracle sees through ``cameras``."""
+def make_policy(name: str, course: str, cameras: tuple[DepthCamera, ...],
+                params: OracleParams | None = None):
+    """``act(env)`` for a policy name; the sensor oracle sees through ``cameras``; both
+    oracles plan with ``params`` (None: the defaults)."""
     if name == "oracle":
-        return SteppingStoneOracle().act
+        return SteppingStoneOracle(params).act
     if name == "sensor_oracle":
-        return SensorLimitedOracle(cameras=cameras).act
+        return SensorLimitedOracle(params, cameras=cameras).act
     return lambda env: np.zeros(20)
 
 
@@ -131,11 +137,16 @@ def main() -> None:
                              "the course id's layout")
     parser.add_argument("--belly-mount-x-m", type=float, default=None,
                         help="sensor_oracle only: try the belly camera at this x (base frame)")
+    parser.add_argument("--plan-horizon-s", type=float, default=None,
+                        help="both oracles: how far ahead the speed planner checks landings "
+                             f"(default {OracleParams.plan_horizon_s})")
     parser.add_argument("--friction-cone", choices=["pyramid", "cone"], default=None,
                         help="default: the engine's (MuJoCo elliptic cone, Bullet pyramid)")
     parser.add_argument("--time-step-s", type=float, default=None,
                         help="physics time step (default: the engine's, ENGINE_TIME_STEP_S)")
     args = parser.parse_args()
+    params = (None if args.plan_horizon_s is None
+              else OracleParams(plan_horizon_s=args.plan_horizon_s))
     seeds = (list(range(args.seed, args.seed + args.episodes)) if args.final_courses is None
              else episode_seeds(args.final_courses, args.episodes))
     for course in args.courses:
@@ -143,8 +154,9 @@ def main() -> None:
             for name in args.policies:
                 t0 = time.perf_counter()
                 cameras = sensor_cameras(course, args.front_pitch_deg, args.belly_mount_x_m)
-                result = run(COURSES[course], make_policy(name, course, cameras), seeds, engine,
-                             args.verbose, args.friction_cone, args.time_step_s)
+                policy = make_policy(name, course, cameras, params)
+                result = run(COURSES[course], policy, seeds, engine, args.verbose,
+                             args.friction_cone, args.time_step_s)
                 print(f"{course:30s} {engine:8s} {name:13s} episodes {args.episodes:3d}  success "
                       f"{result['success_rate']:.2f}  mean final x {result['mean_x_m']:.2f} m  "
                       f"mean length {result['mean_length_s']:.1f} s  reasons "
