@@ -68,6 +68,7 @@ LAYERS: list[set[str]] = [
     {"piars.errors", "piars.moments"},
     {"piars.plugins", "piars.extras"},
     {"piars.envs", "piars.nets"},           # the simulator and the networks, independent
+    {"piars.env_kwargs"},                   # the environments' keyword rules, for all above
     {"piars.env_api", "piars.runtime", "piars.sb3"},
     {"piars.config"},
     {"piars.algos"},

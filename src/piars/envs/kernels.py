@@ -131,6 +131,7 @@ def piars_tasks() -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # only the command needs the engines; the environment and the runner import this module
     from piars.envs.physics import ENGINES
 
     parser = argparse.ArgumentParser(description="Compile every piars kernel into numba's "
