@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from piars.algos.sac import SACAgent, TransitionReplay, squashed_log_prob
+from piars.algos.sac import SACAgent
 from piars.algos.sac_algorithm import SAC
 from piars.cli import main
 from piars.config import (
@@ -26,6 +26,8 @@ from piars.experiment.logger import read_metrics
 from piars.experiment.moving_bar import MovingBarEnv
 from piars.experiment.runner import Runner
 from piars.nets.policy import VisualPolicyConfig
+from piars.nets.sac_heads import squashed_log_prob
+from piars.runtime.replay import TransitionReplay
 
 ENV_ID = "piars_test/SACBar-v0"
 # the moving bar, where an episode whose bar starts at column 0 terminates after 6 steps (the

@@ -41,6 +41,7 @@ from piars.errors import CheckpointError
 from piars.moments import Moments
 from piars.nets.encoder import Encoder, init_parameters
 from piars.nets.pi_heads import PIAuxiliary
+from piars.nets.tensors import as_float_tensor
 
 # Below this the reward std is taken as 1 (a batch of equal rewards would divide by 0).
 MIN_REWARD_STD = 1e-6
@@ -101,12 +102,6 @@ class RewardMoments:
         self.moments = Moments.from_state((state["count"], state["mean"], state["m2"]))
 
 
-def _tensor(value: Any) -> torch.Tensor:
-    if isinstance(value, torch.Tensor):
-        return value.float()
-    return torch.as_tensor(np.asarray(value), dtype=torch.float32)
-
-
 class PITrainer:
     """PI gradient steps on phi and the auxiliary networks, with one Adam optimiser.
 
@@ -140,8 +135,8 @@ class PITrainer:
 
     def losses(self, batch: Mapping[str, Any]) -> dict[str, torch.Tensor]:
         """Per-sample losses (B,) and the logits, with the autograd graph attached."""
-        actions = _tensor(batch["actions"])
-        rewards = _tensor(batch["rewards"])
+        actions = as_float_tensor(batch["actions"])
+        rewards = as_float_tensor(batch["rewards"])
         if actions.dim() != 3 or actions.shape[-1] != self.action_dim:
             raise ValueError(f"batch actions: expected (B, k, {self.action_dim}), "
                              f"got {tuple(actions.shape)}")

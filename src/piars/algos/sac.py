@@ -1,6 +1,7 @@
 """SAC and PI-SAC with the paper's network (paper Sec. IV-D and Appendix A.5).
 
-Networks (all sizes from `VisualPolicyConfig`, so SAC uses the identical phi and head):
+Networks (all sizes from `VisualPolicyConfig`, so SAC uses the identical phi and head; the
+actor, critics and identity phi are in `piars.nets.sac_heads`):
 - phi: the paper's `Encoder` (two camera CNNs + linear 128 tanh), with its running observation
   normaliser (paper A.4), shared by the actor and both critics.
 - actor: the paper's policy head adapted to a tanh-Gaussian. The head is
@@ -20,7 +21,7 @@ PI-SAC adds the PI losses of `piars.algos.pi.PITrainer` on the same encoder obje
 (its own Adam, ``pi.learning_rate``) every ``sac.pi_every`` SAC gradient steps, on k-step
 sub-trajectories of the same replay buffer.
 
-Replay: `TransitionReplay`, the sub-trajectory buffer of `piars.runtime.replay` (whole episodes,
+Replay: `piars.runtime.replay.TransitionReplay`, the sub-trajectory buffer (whole episodes,
 FIFO, compact depth) plus a terminal flag per stored row, so that SAC can draw single
 transitions (every transition of every stored episode, the terminal one included) and PI-SAC
 k-step sub-trajectories from the same memory. Observations are stored raw; phi normalises them
@@ -48,200 +49,16 @@ from torch.nn import functional as F
 from piars.algos.pi import PITrainer
 from piars.config import PIConfig, SACConfig
 from piars.errors import ConfigError
-from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD
-from piars.nets.encoder import (
-    PROPRIO_KEY,
-    Encoder,
-    ObservationBatch,
-    ObservationNormalizer,
-    init_parameters,
-)
-from piars.nets.head import PolicyHead
+from piars.nets.encoder import PROPRIO_KEY, Encoder, ObservationBatch, init_parameters
+from piars.nets.head import PolicyHead, rescale_action
 from piars.nets.policy import (
     VisualPolicy,
     VisualPolicyConfig,
     build_encoder,
     init_policy_parameters,
 )
-from piars.runtime.replay import ReplayBuffer
-
-# ---------------------------------------------------------------- networks
-
-class IdentityEncoder(nn.Module):
-    """phi = the flat (normalised) observation; no parameters. Same interface as `Encoder`."""
-
-    def __init__(self, proprio_dim: int, normalize: bool = True,
-                 clip_observations: float | None = NORMALIZER_CLIP,
-                 min_std: float = NORMALIZER_MIN_STD) -> None:
-        super().__init__()
-        self.proprio_dim = int(proprio_dim)
-        self.latent_dim = self.proprio_dim
-        self.camera_keys: tuple[str, ...] = ()
-        self.observation_shapes = {PROPRIO_KEY: (self.proprio_dim,)}
-        self.normalize = bool(normalize)
-        self.normalizer = ObservationNormalizer(self.observation_shapes, clip=clip_observations,
-                                                min_std=min_std)
-        self.future_dim = self.proprio_dim
-
-    def prepared(self, obs: ObservationBatch) -> torch.Tensor:
-        value = _tensor(obs[PROPRIO_KEY])
-        return self.normalizer.normalize(PROPRIO_KEY, value) if self.normalize else value
-
-    def encode(self, obs: ObservationBatch) -> tuple[torch.Tensor, torch.Tensor]:
-        z = self.prepared(obs)
-        return z, z.new_zeros((z.shape[0], 0))  # z already is the observation
-
-    def forward(self, obs: ObservationBatch) -> torch.Tensor:
-        return self.encode(obs)[0]
-
-    def future_features(self, obs: ObservationBatch) -> torch.Tensor:
-        with torch.no_grad():
-            return self.prepared(obs).detach()
-
-
-def _mlp(input_dim: int, hidden: Sequence[int], output_dim: int, activation: str) -> nn.Sequential:
-    act = nn.Tanh if activation == "tanh" else nn.ReLU
-    layers: list[nn.Module] = []
-    width = int(input_dim)
-    for h in hidden:
-        layers += [nn.Linear(width, int(h)), act()]
-        width = int(h)
-    layers.append(nn.Linear(width, int(output_dim)))
-    return nn.Sequential(*layers)
-
-
-class GaussianHead(nn.Module):
-    """The paper's head with a 2 dim(A) output: (mean, log-std) of the pre-tanh action."""
-
-    def __init__(self, input_dim: int, action_dim: int, hidden: Sequence[int],
-                 activation: str = "tanh", log_std_min: float = -20.0,
-                 log_std_max: float = 2.0) -> None:
-        super().__init__()
-        self.action_dim = int(action_dim)
-        self.hidden = tuple(int(h) for h in hidden)
-        self.activation = activation
-        self.mlp = _mlp(input_dim, self.hidden, 2 * self.action_dim, activation)
-        self.log_std_min = float(log_std_min)
-        self.log_std_max = float(log_std_max)
-
-    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        out = self.mlp(features)
-        mean, log_std = out[..., :self.action_dim], out[..., self.action_dim:]
-        return mean, log_std.clamp(self.log_std_min, self.log_std_max)
-
-
-class TwinQ(nn.Module):
-    """Two independent Q(z, a) MLPs."""
-
-    def __init__(self, latent_dim: int, action_dim: int, hidden: Sequence[int]) -> None:
-        super().__init__()
-        self.q1 = _mlp(latent_dim + action_dim, hidden, 1, "relu")
-        self.q2 = _mlp(latent_dim + action_dim, hidden, 1, "relu")
-
-    def forward(self, z: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor,
-                                                                     torch.Tensor]:
-        x = torch.cat([z, action], dim=-1)
-        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
-
-
-def squashed_log_prob(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
-    """log pi(tanh(u)) for u ~ N(mean, exp(log_std)), summed over action dimensions.
-
-    The tanh correction log(1 - tanh(u)^2) is written as 2 (log 2 - u - softplus(-2u)), which
-    stays finite when |u| is large (where 1 - tanh(u)^2 underflows).
-    """
-    gaussian = (-0.5 * ((u - mean) / log_std.exp()) ** 2 - log_std
-                - 0.5 * math.log(2.0 * math.pi)).sum(-1)
-    correction = (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
-    return gaussian - correction
-
-
-# ---------------------------------------------------------------- replay
-
-class TransitionReplay(ReplayBuffer):
-    """The sub-trajectory buffer plus a terminal flag per row, for one-step SAC transitions.
-
-    ``sample`` (inherited) draws k-step sub-trajectories for PI; ``sample_transitions`` draws
-    (s_t, a_t, r_t, s_{t+1}, terminal) uniformly over every transition stored, including the
-    last one of each episode. ``terminal`` is 1 only for the last transition of an episode that
-    ended by termination (not by the time limit), so truncated episodes still bootstrap from
-    their final observation. Episodes shorter than k are not stored (as in the base class).
-    """
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self._terminal = np.zeros(self.capacity, dtype=np.float32)
-        self._transition_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-
-    @property
-    def num_transitions(self) -> int:
-        return sum(rows - 1 for _, _, rows in self._episodes)
-
-    def add_episode(self, observations: Mapping[str, np.ndarray], actions: np.ndarray,
-                    rewards: np.ndarray, terminated: bool = False) -> int | None:
-        episode_id = super().add_episode(observations, actions, rewards)
-        self._transition_cache = None
-        if episode_id is None:
-            return None
-        _, start, rows = self._episodes[-1]
-        index = (start + np.arange(rows)) % self.capacity
-        self._terminal[index] = 0.0
-        # a kept tail of an over-long episode still ends where the episode ended
-        self._terminal[index[-2]] = 1.0 if terminated else 0.0
-        return episode_id
-
-    def _transition_index(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        if self._transition_cache is None:
-            starts = np.array([start for _, start, _ in self._episodes], dtype=np.int64)
-            counts = np.array([rows - 1 for _, _, rows in self._episodes], dtype=np.int64)
-            self._transition_cache = (starts, counts, np.cumsum(counts))
-        return self._transition_cache
-
-    def sample_transitions(self, batch_size: int, rng: np.random.Generator) -> dict[str, Any]:
-        """``obs``/``next_obs`` {key: (B, ...)}, ``actions`` (B, A), ``rewards``, ``terminal``."""
-        starts, counts, cumulative = self._transition_index()
-        total = int(cumulative[-1]) if cumulative.size else 0
-        if total == 0:
-            raise ValueError("replay: no transition to sample yet (buffer empty)")
-        draws = rng.integers(0, total, size=int(batch_size))
-        episode = np.searchsorted(cumulative, draws, side="right")
-        offset = draws - (cumulative[episode] - counts[episode])
-        rows = (starts[episode] + offset) % self.capacity
-        following = (rows + 1) % self.capacity
-        return {
-            "obs": {key: self._decode(key, self._obs[key][rows]) for key in self.shapes},
-            "actions": self._actions[rows],
-            "rewards": self._rewards[rows],
-            "next_obs": {key: self._decode(key, self._obs[key][following])
-                         for key in self.shapes},
-            "terminal": self._terminal[rows],
-        }
-
-    def state_dict(self) -> dict[str, Any]:
-        state = super().state_dict()
-        order = np.concatenate(
-            [(start + np.arange(rows)) % self.capacity for _, start, rows in self._episodes]
-        ) if self._episodes else np.zeros(0, dtype=np.int64)
-        state["terminal"] = self._terminal[order]
-        return state
-
-    def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        super().load_state_dict(state)
-        episodes = np.asarray(state["episodes"], dtype=np.int64).reshape(-1, 3)
-        order = np.concatenate(
-            [(start + np.arange(rows)) % self.capacity for _, start, rows in episodes]
-        ) if len(episodes) else np.zeros(0, dtype=np.int64)
-        self._terminal[:] = 0.0
-        self._terminal[order] = state["terminal"]
-        self._transition_cache = None
-
-
-# ---------------------------------------------------------------- the agent
-
-def _tensor(value: Any) -> torch.Tensor:
-    if isinstance(value, torch.Tensor):
-        return value.float()
-    return torch.as_tensor(np.asarray(value), dtype=torch.float32)
+from piars.nets.sac_heads import GaussianHead, IdentityEncoder, TwinQ, squashed_log_prob
+from piars.nets.tensors import as_float_tensor
 
 
 def _polyak(source: Sequence[torch.Tensor], target: Sequence[torch.Tensor], tau: float) -> None:
@@ -280,6 +97,7 @@ class SACAgent:
         self.network = network
         self.action_dim = int(low.size)
         self.action_low, self.action_high = low, high
+        self._low_tensor, self._high_tensor = torch.from_numpy(low), torch.from_numpy(high)
         shapes = {key: tuple(int(s) for s in shape) for key, shape in observation_shapes.items()}
         hidden = tuple(config.actor_hidden) if config.actor_hidden is not None \
             else tuple(network.head_hidden)
@@ -363,7 +181,8 @@ class SACAgent:
     def act(self, obs: Mapping[str, np.ndarray], generator: torch.Generator | None = None,
             deterministic: bool = False) -> np.ndarray:
         """One unbatched observation -> one normalised action in [-1, 1] (numpy float32)."""
-        batch = {key: _tensor(obs[key]).unsqueeze(0) for key in self.encoder.observation_shapes}
+        batch = {key: as_float_tensor(obs[key]).unsqueeze(0)
+                 for key in self.encoder.observation_shapes}
         features = self.head_input(batch)
         if deterministic:
             action = torch.tanh(self.actor(features)[0])
@@ -375,17 +194,17 @@ class SACAgent:
 
     def to_env(self, action: np.ndarray) -> np.ndarray:
         """[-1, 1] -> the environment's bounds."""
-        return self.action_low + (np.asarray(action, np.float32) + 1.0) * 0.5 * (
-            self.action_high - self.action_low)
+        squashed = torch.from_numpy(np.asarray(action, np.float32))
+        return rescale_action(squashed, self._low_tensor, self._high_tensor).numpy()
 
     # ------------------------------------------------------------ losses
 
     def critic_loss(self, batch: Mapping[str, Any], generator: torch.Generator
                     ) -> tuple[torch.Tensor, dict[str, float]]:
         """0.5 * sum over both critics of the mean squared TD error; trains phi and Q."""
-        actions = _tensor(batch["actions"])
-        rewards = _tensor(batch["rewards"])
-        not_done = 1.0 - _tensor(batch["terminal"])
+        actions = as_float_tensor(batch["actions"])
+        rewards = as_float_tensor(batch["rewards"])
+        not_done = 1.0 - as_float_tensor(batch["terminal"])
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():
             next_action, next_logp = self.sample(self.head_input(batch["next_obs"]), generator)

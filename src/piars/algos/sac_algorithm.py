@@ -24,13 +24,13 @@ import numpy as np
 import torch
 
 from piars.algos.interface import Counters, EvalEpisode, IterationResult
-from piars.algos.sac import SACAgent, TransitionReplay
+from piars.algos.sac import SACAgent
 from piars.config import Config, PIConfig, ReplayConfig, SACConfig
 from piars.nets.encoder import as_observation_dict
 from piars.nets.policy import observation_shapes, visual_policy_config
 from piars.runtime.episodes import run_episode
 from piars.runtime.noise import STREAM_ENV, STREAM_INIT, derive_seed, stream_rng, torch_generator
-from piars.runtime.replay import stack_observations
+from piars.runtime.replay import TransitionReplay, stack_observations
 from piars.runtime.rollout import make_env
 
 # Seed streams of this module (the engine uses 0-5, PI-ARS 101-102).

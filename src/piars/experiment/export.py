@@ -39,6 +39,7 @@ from piars.experiment.pretrained import resolve_run_dir
 from piars.experiment.run_folder import TrainedPolicy, load_trained_policy
 from piars.extras import MissingExtraError, installed, missing_message
 from piars.nets.encoder import GOAL_KEY, PROPRIO_KEY
+from piars.nets.head import rescale_action
 from piars.nets.policy import VisualPolicy
 
 METADATA_FILE = "piars.json"
@@ -137,7 +138,7 @@ class DeployablePolicy(nn.Module):
             parts.append(self._normalize(goal.reshape(1, -1), self.goal_mean, self.goal_std))
         z = torch.tanh(self.projection(torch.cat(parts, dim=-1)))
         squashed = torch.tanh(self.head_mlp(torch.cat([z, p], dim=-1)))
-        command = self.action_low + (squashed + 1.0) * 0.5 * (self.action_high - self.action_low)
+        command = rescale_action(squashed, self.action_low, self.action_high)
         return command[0]
 
 

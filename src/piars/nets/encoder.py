@@ -22,6 +22,7 @@ from torch import nn
 
 from piars.errors import ConfigError
 from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD, Moments
+from piars.nets.tensors import as_float_tensor
 
 PROPRIO_KEY = "proprio"
 GOAL_KEY = "goal"
@@ -29,12 +30,6 @@ GOAL_KEY = "goal"
 KNOWN_CAMERA_KEYS = ("depth_front", "depth_rear")
 
 ObservationBatch = Mapping[str, "torch.Tensor | np.ndarray"]
-
-
-def _as_tensor(value: torch.Tensor | np.ndarray) -> torch.Tensor:
-    if isinstance(value, torch.Tensor):
-        return value if value.dtype == torch.float32 else value.float()
-    return torch.as_tensor(np.asarray(value), dtype=torch.float32)
 
 
 def as_observation_dict(observation: Mapping[str, Any] | Any,
@@ -253,7 +248,7 @@ class Encoder(nn.Module):
             if key not in obs:
                 raise ConfigError(f"observation: key {key!r} missing; expected keys "
                                   f"{sorted(self.observation_shapes)}")
-            value = _as_tensor(obs[key])
+            value = as_float_tensor(obs[key])
             out[key] = self.normalizer.normalize(key, value) if self.normalize else value
         return out
 

@@ -16,6 +16,14 @@ from torch import nn
 from piars.errors import ConfigError
 
 
+def rescale_action(squashed: torch.Tensor, low: torch.Tensor,
+                   high: torch.Tensor) -> torch.Tensor:
+    """A tanh output in [-1, 1] -> the action bounds [low, high], per dimension: the one
+    rescale of the head, of its exported TorchScript copy and of SAC's actions (tensors only,
+    so that TorchScript compiles it)."""
+    return low + (squashed + 1.0) * 0.5 * (high - low)
+
+
 class PolicyHead(nn.Module):
     def __init__(
         self,
@@ -49,4 +57,4 @@ class PolicyHead(nn.Module):
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         squashed = torch.tanh(self.mlp(features))  # in [-1, 1]
-        return self.action_low + (squashed + 1.0) * 0.5 * (self.action_high - self.action_low)
+        return rescale_action(squashed, self.action_low, self.action_high)

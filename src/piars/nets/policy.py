@@ -30,6 +30,7 @@ from piars.nets.encoder import (
     parameter_count,
 )
 from piars.nets.head import PolicyHead
+from piars.nets.tensors import as_float_tensor
 
 # Names of the parameter subsets that ARS can search.
 SEARCH_SUBSETS = ("head", "all")
@@ -114,7 +115,7 @@ class VisualPolicy(nn.Module):
     def act(self, obs: Mapping[str, np.ndarray] | np.ndarray) -> np.ndarray:
         """One unbatched observation (numpy) -> one action (numpy float32)."""
         obs = as_observation_dict(obs)
-        batch = {key: torch.as_tensor(np.asarray(value), dtype=torch.float32).unsqueeze(0)
+        batch = {key: as_float_tensor(value).unsqueeze(0)
                  for key, value in obs.items() if key in self.encoder.observation_shapes}
         return self.forward(batch)[0].numpy()
 

@@ -1,5 +1,8 @@
 """A bounded replay buffer of the trajectories that ES (ARS) rolls out, for the PI losses.
 
+`ReplayBuffer` samples k-step sub-trajectories (PI); `TransitionReplay` adds a terminal flag
+per row and samples one-step transitions from the same memory (SAC and PI-SAC).
+
 Layout: one preallocated ring of ``capacity_steps`` rows. Row i holds an observation s_t and
 the action a_t and reward r_t of the transition that leaves it; an episode of T transitions
 takes T + 1 consecutive rows (modulo the capacity), its last row holding the final observation
@@ -40,6 +43,13 @@ def stack_observations(observations: Sequence[Mapping[str, np.ndarray]]) -> dict
         raise ValueError("stack_observations: no observations")
     return {key: np.stack([np.asarray(o[key]) for o in observations])
             for key in observations[0]}
+
+
+def _rows_in_order(episodes: Iterable[Sequence[int]], capacity: int) -> np.ndarray:
+    """The ring rows of (episode id, first row, rows) episodes, oldest first: what a checkpoint
+    stores, in this order."""
+    parts = [(int(start) + np.arange(int(rows))) % capacity for _, start, rows in episodes]
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
 
 
 class ReplayBuffer:
@@ -92,7 +102,8 @@ class ReplayBuffer:
         self._write = 0
         self._used = 0
         self._next_episode_id = 0
-        self._index_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # per span: (first rows, starts per episode, their cumulative sum), for sampling
+        self._index_cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.episodes_added = 0
         self.episodes_skipped = 0
         self.episodes_evicted = 0
@@ -197,28 +208,31 @@ class ReplayBuffer:
         self._used += rows
         self._next_episode_id += 1
         self.episodes_added += 1
-        self._index_cache = None
+        self._index_cache = {}
         return episode_id
 
     # -- sampling ---------------------------------------------------------------------------
-    def _index(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        if self._index_cache is None:
+    def _draw_rows(self, batch_size: int, rng: np.random.Generator, span: int,
+                   what: str) -> np.ndarray:
+        """Rows of ``batch_size`` starts, uniform over every row of every stored episode that
+        has `span` more rows after it in the same episode."""
+        if span not in self._index_cache:
             starts = np.array([start for _, start, _ in self._episodes], dtype=np.int64)
-            counts = np.array([max(0, rows - self.k) for _, _, rows in self._episodes],
+            counts = np.array([max(0, rows - span) for _, _, rows in self._episodes],
                               dtype=np.int64)
-            self._index_cache = (starts, counts, np.cumsum(counts))
-        return self._index_cache
-
-    def sample_rows(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
-        """Rows of ``batch_size`` sub-trajectory starts, uniform over the valid starts."""
-        starts, counts, cumulative = self._index()
+            self._index_cache[span] = (starts, counts, np.cumsum(counts))
+        starts, counts, cumulative = self._index_cache[span]
         total = int(cumulative[-1]) if cumulative.size else 0
         if total == 0:
-            raise ValueError("replay: no sub-trajectory to sample yet (buffer empty)")
+            raise ValueError(f"replay: no {what} to sample yet (buffer empty)")
         draws = rng.integers(0, total, size=int(batch_size))
         episode = np.searchsorted(cumulative, draws, side="right")
         offset = draws - (cumulative[episode] - counts[episode])
         return (starts[episode] + offset) % self.capacity
+
+    def sample_rows(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
+        """Rows of ``batch_size`` sub-trajectory starts, uniform over the valid starts."""
+        return self._draw_rows(batch_size, rng, self.k, "sub-trajectory")
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, Any]:
         """A batch of sub-trajectories (decoded to float32):
@@ -243,9 +257,7 @@ class ReplayBuffer:
         Only the used rows are saved (compactly, in their storage dtypes); loading rebuilds
         the ring from them, so sampling after a reload matches sampling before it.
         """
-        order = np.concatenate(
-            [(start + np.arange(rows)) % self.capacity for _, start, rows in self._episodes]
-        ) if self._episodes else np.zeros(0, dtype=np.int64)
+        order = _rows_in_order(self._episodes, self.capacity)
         return {
             "capacity": self.capacity,
             "k": self.k,
@@ -284,9 +296,7 @@ class ReplayBuffer:
                 raise ConfigError(f"replay checkpoint: {name} is {got}, this buffer has "
                                   f"{expected}")
         episodes = np.asarray(state["episodes"], dtype=np.int64).reshape(-1, 3)
-        order = np.concatenate(
-            [(start + np.arange(rows)) % self.capacity for _, start, rows in episodes]
-        ) if len(episodes) else np.zeros(0, dtype=np.int64)
+        order = _rows_in_order(episodes, self.capacity)
         self._episode_id[:] = -1
         for key in self.shapes:
             self._obs[key][order] = state["obs"][key]
@@ -301,4 +311,59 @@ class ReplayBuffer:
         self.episodes_added, self.episodes_skipped, self.episodes_evicted = (
             int(c) for c in state["counters"])
         self.depth_scale_m = float(state["depth_scale_m"])
-        self._index_cache = None
+        self._index_cache = {}
+
+
+class TransitionReplay(ReplayBuffer):
+    """The sub-trajectory buffer plus a terminal flag per row, for one-step (SAC) transitions.
+
+    ``sample`` (inherited) draws k-step sub-trajectories for PI; ``sample_transitions`` draws
+    (s_t, a_t, r_t, s_{t+1}, terminal) uniformly over every transition stored, including the
+    last one of each episode. ``terminal`` is 1 only for the last transition of an episode that
+    ended by termination (not by the time limit), so truncated episodes still bootstrap from
+    their final observation. Episodes shorter than k are not stored (as in the base class).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._terminal = np.zeros(self.capacity, dtype=np.float32)
+
+    @property
+    def num_transitions(self) -> int:
+        return sum(rows - 1 for _, _, rows in self._episodes)
+
+    def add_episode(self, observations: Mapping[str, np.ndarray], actions: np.ndarray,
+                    rewards: np.ndarray, terminated: bool = False) -> int | None:
+        episode_id = super().add_episode(observations, actions, rewards)
+        if episode_id is None:
+            return None
+        _, start, rows = self._episodes[-1]
+        index = (start + np.arange(rows)) % self.capacity
+        self._terminal[index] = 0.0
+        # a kept tail of an over-long episode still ends where the episode ended
+        self._terminal[index[-2]] = 1.0 if terminated else 0.0
+        return episode_id
+
+    def sample_transitions(self, batch_size: int, rng: np.random.Generator) -> dict[str, Any]:
+        """``obs``/``next_obs`` {key: (B, ...)}, ``actions`` (B, A), ``rewards``, ``terminal``."""
+        rows = self._draw_rows(batch_size, rng, 1, "transition")
+        following = (rows + 1) % self.capacity
+        return {
+            "obs": {key: self._decode(key, self._obs[key][rows]) for key in self.shapes},
+            "actions": self._actions[rows],
+            "rewards": self._rewards[rows],
+            "next_obs": {key: self._decode(key, self._obs[key][following])
+                         for key in self.shapes},
+            "terminal": self._terminal[rows],
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        state = super().state_dict()
+        state["terminal"] = self._terminal[_rows_in_order(self._episodes, self.capacity)]
+        return state
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        super().load_state_dict(state)
+        episodes = np.asarray(state["episodes"], dtype=np.int64).reshape(-1, 3)
+        self._terminal[:] = 0.0
+        self._terminal[_rows_in_order(episodes, self.capacity)] = state["terminal"]
