@@ -1,7 +1,7 @@
 """Cost of the PI pieces at the paper's sizes: one PI step, replay sampling, replay memory.
 
 Two 24x32 depth cameras, 48-d proprio, 20-d action, k = 5, batch 512, Adam 1e-4.
-Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/pi_step.py [--threads 1] [--steps 20]
+Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/dev/pi_step.py [--threads 1] [--steps 20]
 """
 
 from __future__ import annotations

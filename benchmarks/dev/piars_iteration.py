@@ -2,7 +2,7 @@
 
 Defaults: uneven stepping stones, 4 directions (8 rollouts), 100-step episodes (5 s at 20 Hz),
 serial backend, the paper's PI settings (batch 512, k = 5, 2 steps).
-Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/piars_iteration.py [--iterations 2]
+Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/dev/piars_iteration.py [--iterations 2]
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """How much of the robot the video camera shows, against the chase camera (docs/TASKS.md, Videos).
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/video_view.py [--seeds 0 4 7] [--steps 20]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/video_view.py [--seeds 0 4 7] [--steps 20]
 
 For each seed of each task: reset, take ``--steps`` policy steps of action 0, then count the
 robot's pixels (PyBullet's segmentation mask) in a 480x360 frame of the chase camera and of the

@@ -6,11 +6,12 @@ per case: termination reason, mean forward speed, mean pitch and yaw rate over t
 thirds, and the largest |roll|. With --seeds N it instead walks N randomised seeds of 20 s at
 action 0 and prints reason, speed and yaw drift per seed.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/command_tracking.py
-    OPENBLAS_NUM_THREADS=1 python benchmarks/command_tracking.py --control-period 5 --mpc-period 10
-    OPENBLAS_NUM_THREADS=1 python benchmarks/command_tracking.py --solver-iterations 5
-    OPENBLAS_NUM_THREADS=1 python benchmarks/command_tracking.py --seeds 20
-    OPENBLAS_NUM_THREADS=1 python benchmarks/command_tracking.py --engine pybullet
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/command_tracking.py
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/command_tracking.py --control-period 5 \
+        --mpc-period 10
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/command_tracking.py --solver-iterations 5
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/command_tracking.py --seeds 20
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/command_tracking.py --engine pybullet
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The MPC's two QP solvers inside the environment: CPU per policy step and the walk they give.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/qp_solver_ab.py --rounds 2
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/qp_solver_ab.py --rounds 2
 
 Steps one task with action 0 from the same seeds, once with each solver per round, in one
 process and alternating, so that the machine's load hits both alike. Prints per round and

@@ -1,6 +1,6 @@
 """Cost of the depth pipeline and of one camera render.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/depth_speed.py
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/depth_speed.py
 
 Prints milliseconds per call (median of repeats) of `process_depth` on a real-size 640x480 frame
 and on the 64x48 render, with about 2% missing pixels, of the sensor-noise model, and of one

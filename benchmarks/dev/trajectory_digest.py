@@ -1,7 +1,7 @@
 """A digest of fixed rollouts, to check that a speed change leaves the behaviour unchanged.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/trajectory_digest.py [--engine pybullet]
-    PYTHONPATH=OTHER_CHECKOUT/src OPENBLAS_NUM_THREADS=1 python benchmarks/trajectory_digest.py
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/trajectory_digest.py [--engine pybullet]
+    PYTHONPATH=OTHER_CHECKOUT/src OPENBLAS_NUM_THREADS=1 python benchmarks/dev/trajectory_digest.py
 
 Prints ``RESULT digest=<sha256> steps=<n> engine=<name>``: the same line on both sides of a
 change when, and only when, the environments agree to the last bit on these rollouts (two

@@ -1,7 +1,7 @@
 """A/B of the MuJoCo environment step's CPU time between two source trees, in lockstep.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/tick_ab.py --base BASE_TREE/src --new NEW_TREE/src
-    OPENBLAS_NUM_THREADS=1 python benchmarks/tick_ab.py --base B/src --new N/src --blocks 6 \
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/tick_ab.py --base BASE_TREE/src --new NEW_TREE/src
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/tick_ab.py --base B/src --new N/src --blocks 6 \
         --pairs 60 --segment-steps 20
 
 Two child processes, one with ``PYTHONPATH=BASE`` and one with ``PYTHONPATH=NEW``, each make
@@ -10,7 +10,7 @@ episodes from seeds 0, 1, 2, ... with a seeded stream of random actions, reset (
 episode ends. They run on one core (``--cpu``) and take turns: the parent asks one child for
 ``--segment-steps`` policy steps, then the other for the same steps of its own copy of the
 stream, the order swapped every pair. Where the two trees compute the same trajectories (the
-same `benchmarks/trajectory_digest.py` line), the two halves of a pair did the same simulation
+same `benchmarks/dev/trajectory_digest.py` line), the two halves of a pair did the same simulation
 work a fraction of a second apart, so a change in the host's speed (on these machines the same
 code takes 4-8 ms per step from one ten-second stretch to the next) hits both alike. A process
 also has a speed of its own (memory layout: an A/A run of one pair of processes gave 0.976), so
