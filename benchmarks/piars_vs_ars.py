@@ -17,7 +17,8 @@ reached) of the final evaluation beside the returns.
 Every evaluation uses the same `--eval-episodes` courses (`eval.fixed_episodes=true`), so a
 curve shows the policy changing, not the terrain being redrawn, and the initial policy is
 evaluated before the first iteration (`eval.at_start=true`), so a curve starts at episode 0.
-Indoor navigation uses the paper's k = 30 for PI (`piars.config` resolves k per task).
+Indoor navigation uses the paper's k = 30 for PI (`piars.algos.pi.default_pi_k`, which the
+config loader applies per task).
 `--step-size` and `--noise-std` override the presets' (both algorithms alike); `--algos` runs a
 subset. The run folders and the table come from `piars.experiment.campaign`.
 """

@@ -6,19 +6,18 @@ import pytest
 import torch
 from torch import nn
 
+from piars.algorithm_registry import register_algorithm, unregister_algorithm
 from piars.algos.ars import (
     Adam,
     ars_update,
     make_optimizer,
-    resolve_top_directions,
     select_top,
     step_weights,
     uses_normalization,
 )
 from piars.algos.ars_algorithm import make_ars
 from piars.algos.interface import ARS_CURVE_LABELS, IterationResult
-from piars.algos.registry import register_algorithm, unregister_algorithm
-from piars.config import load_config
+from piars.config import load_config, resolve_top_directions
 from piars.errors import ConfigError
 from piars.experiment.runner import Runner
 from piars.runtime.noise import NoiseTable

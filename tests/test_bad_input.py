@@ -17,7 +17,7 @@ import pytest
 
 import piars  # noqa: F401  (registers the piars environment ids)
 from piars import cli
-from piars.algos.registry import ALGORITHMS
+from piars.algorithm_registry import ALGORITHMS
 from piars.config import ARSConfig, Config, available_presets
 from piars.runtime.policies import POLICIES
 

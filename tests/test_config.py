@@ -3,9 +3,10 @@
 import pytest
 import yaml
 
+from piars import algorithm_registry as registry
+from piars.algos.pi import default_pi_k
 from piars.config import (
     available_presets,
-    default_pi_k,
     dump_config,
     load_config,
     parse_config,
@@ -95,8 +96,6 @@ def test_file_errors(tmp_path):
 def test_algorithms_can_register_their_own_sections():
     from dataclasses import dataclass
 
-    from piars.algos import registry
-
     @dataclass
     class PIConfig:
         k: int = 5
@@ -167,13 +166,28 @@ def test_the_run_folder_config_shows_the_resolved_pi_k():
 def test_presets_and_dumped_configs_carry_no_section_their_algorithm_ignores():
     import yaml
 
-    from piars.config import IGNORED_SECTIONS, preset_data
+    from piars.config import preset_data
 
-    assert "ars" in IGNORED_SECTIONS["sac"]
+    assert "ars" in registry.ignored_sections("sac")
     for name in available_presets():
         cfg = load_config(name)
-        ignored = set(IGNORED_SECTIONS.get(cfg.algo, ()))
+        ignored = set(registry.ignored_sections(cfg.algo))
         assert not ignored & set(preset_data(name)), name
         dumped = yaml.safe_load(dump_config(cfg))
         assert not ignored & set(dumped), name
         assert parse_config(dumped) == cfg, name  # the dump still reads back to the same config
+
+
+def test_a_section_reads_as_an_attribute_with_its_defaults_when_the_config_has_none():
+    from piars.algos.pi import PIConfig
+    from piars.config import Config
+
+    cfg = Config(algo="piars")  # built in code, not loaded: no pi section yet
+    assert cfg.pi == PIConfig()
+    cfg.pi.batch_size = 8
+    assert cfg.pi.batch_size == 8  # the defaults are kept, so edits to them stay
+    with pytest.raises(AttributeError):
+        Config(algo="ars").pi  # noqa: B018  (ARS reads no pi section)
+    cfg.pi.k = 0
+    with pytest.raises(ConfigError, match="pi.k: must be an integer >= 1"):
+        cfg.pi  # noqa: B018  (a section is checked when it is read)

@@ -67,6 +67,7 @@ def _graph() -> tuple[dict[str, set[str]], dict[tuple[str, str], str]]:
 LAYERS: list[set[str]] = [
     {"piars.errors", "piars.moments"},
     {"piars.plugins", "piars.extras"},
+    {"piars.algorithm_registry"},           # names the algorithms' code, imports none of it
     {"piars.envs", "piars.nets"},           # the simulator and the networks, independent
     {"piars.env_kwargs"},                   # the environments' keyword rules, for all above
     {"piars.env_api", "piars.runtime", "piars.sb3"},

@@ -7,17 +7,15 @@ import numpy as np
 import pytest
 import torch
 
-from piars.algos.sac import SACAgent
+from piars.algos.pi import PIConfig
+from piars.algos.sac import SACAgent, SACConfig
 from piars.algos.sac_algorithm import SAC
 from piars.cli import main
 from piars.config import (
     Config,
     EnvConfig,
     EvalConfig,
-    PIConfig,
     PolicyConfig,
-    ReplayConfig,
-    SACConfig,
     TrainConfig,
     load_config,
 )
@@ -27,7 +25,7 @@ from piars.experiment.moving_bar import MovingBarEnv
 from piars.experiment.runner import Runner
 from piars.nets.policy import VisualPolicyConfig
 from piars.nets.sac_heads import squashed_log_prob
-from piars.runtime.replay import TransitionReplay
+from piars.runtime.replay import ReplayConfig, TransitionReplay
 
 ENV_ID = "piars_test/SACBar-v0"
 # the moving bar, where an episode whose bar starts at column 0 terminates after 6 steps (the

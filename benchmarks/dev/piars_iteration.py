@@ -9,18 +9,18 @@ from __future__ import annotations
 
 import argparse
 
+from piars.algos.pi import PIConfig
 from piars.config import (
     ARSConfig,
     BackendConfig,
     Config,
     EnvConfig,
     EvalConfig,
-    PIConfig,
     PolicyConfig,
-    ReplayConfig,
     TrainConfig,
 )
 from piars.experiment.runner import Runner
+from piars.runtime.replay import ReplayConfig
 
 
 def main() -> None:

@@ -2,9 +2,10 @@
 
 A config is built from defaults, then a preset or YAML file, then overrides with dotted paths
 (``ars.num_directions=16``, ``env.kwargs.reset_noise_scale=0.05``). Every bad value raises
-`ConfigError` with one line naming the field and what it accepts. Every section is a dataclass
-of this module; the sections beyond the common ones (``pi``, ``replay``, ``sac``) belong to the
-algorithms that read them (`ALGORITHM_SECTIONS`) and live in `Config.extra`.
+`ConfigError` with one line naming the field and what it accepts. The common sections are the
+dataclasses of this module; the sections beyond them (``pi``, ``replay``, ``sac``) are the
+algorithms' own, defined beside their code, named by the algorithm's entry in
+`piars.algorithm_registry`, and kept in `Config.extra`; ``cfg.pi`` reads one.
 """
 
 from __future__ import annotations
@@ -21,13 +22,11 @@ import gymnasium as gym
 import yaml
 
 import piars.envs  # noqa: F401  (registers the piars environment ids that check_env_id knows)
+from piars.algorithm_registry import ALGORITHMS, algorithm_sections, ignored_sections
 from piars.env_kwargs import check_env_kwargs
 from piars.errors import ConfigError
 from piars.moments import NORMALIZER_CLIP
-from piars.nets.pi_heads import CRITICS as PI_CRITICS
-from piars.plugins import resolve
 from piars.runtime.policies import POLICIES
-from piars.runtime.replay import DEPTH_FORMATS
 
 VARIANTS = ("V1", "V1-t", "V2", "V2-t")
 
@@ -61,6 +60,24 @@ class ARSConfig:
     noise_table_size: int = 10_000_000  # float32 entries; must be >= the searched parameters
     obs_clip: float | None = NORMALIZER_CLIP  # clip normalised observations (V2); null: none
     record_fraction: float = 0.0       # share of training rollouts returned as trajectories
+
+    def validate(self) -> None:
+        if self.num_directions < 1:
+            raise ConfigError(f"ars.num_directions={self.num_directions} must be a positive "
+                              f"integer")
+        resolve_top_directions(self.variant, self.num_directions, self.top_directions)
+        _positive("ars.step_size", self.step_size)
+        _positive("ars.noise_std", self.noise_std)
+        _positive("ars.noise_table_size", self.noise_table_size)
+        if self.obs_clip is not None:
+            _positive("ars.obs_clip", self.obs_clip)
+        if not 0.0 <= self.record_fraction <= 1.0:
+            raise ConfigError(f"ars.record_fraction={self.record_fraction} must be in [0, 1]")
+        for name in ("adam_beta1", "adam_beta2"):
+            beta = getattr(self, name)
+            if not 0.0 <= beta < 1.0:
+                raise ConfigError(f"ars.{name}={beta} must be in [0, 1)")
+        _positive("ars.adam_eps", self.adam_eps)
 
 
 @dataclass
@@ -101,187 +118,6 @@ class TrainConfig:
     progress: bool = True
 
 
-REDUCTIONS = ("sum", "mean")
-REWARD_NORMALIZATIONS = ("running", "none")
-# How pi.max_grad_norm clips: "global", the norm of all gradients together; "per_tensor", each
-# parameter tensor's gradient on its own (as the authors' released code does).
-GRAD_CLIPS = ("global", "per_tensor")
-
-
-@dataclass
-class PIConfig:
-    """PI settings (section ``pi``); defaults are the paper's.
-
-    ``k``: the default here is 5; a run config that does not set ``pi.k`` gets the task's k
-    from `default_pi_k` when it loads (30 for indoor navigation).
-    """
-
-    k: int = 5
-    batch_size: int = 512
-    learning_rate: float = 1e-4
-    steps_per_iteration: int = 2
-    # "dot": f = dot(z^past, z^future), only z^past normalised (the paper's). "cosine": both
-    # normalised and divided by ``temperature`` (logits capped at +-1/temperature).
-    critic: str = "dot"
-    temperature: float = 1.0
-    reward_weight: float = 1.0
-    reduction: str = "sum"
-    max_grad_norm: float | None = None
-    grad_clip: str = "global"
-    # An L2 penalty weight_decay * sum(p^2) / 2 over the encoder and the auxiliary networks,
-    # added to the loss before the gradients are clipped (not AdamW's decoupled decay).
-    weight_decay: float = 0.0
-    # "running": the reward loss sees (r - mean) / std with the running moments of every reward
-    # sampled so far, so its weight against InfoNCE does not depend on the task's reward units
-    # (per-step progress rewards of ~0.01 m otherwise make it vanish). "none": raw rewards.
-    reward_normalization: str = "running"
-
-    def validate(self) -> None:
-        if int(self.k) < 1:
-            raise ConfigError(f"pi.k: must be an integer >= 1, got {self.k}")
-        if int(self.batch_size) < 2:
-            raise ConfigError(f"pi.batch_size: InfoNCE needs in-batch negatives, so >= 2, "
-                              f"got {self.batch_size}")
-        if not self.learning_rate > 0:
-            raise ConfigError(f"pi.learning_rate: must be > 0, got {self.learning_rate}")
-        if int(self.steps_per_iteration) < 0:
-            raise ConfigError(f"pi.steps_per_iteration: must be >= 0, "
-                              f"got {self.steps_per_iteration}")
-        if self.critic not in PI_CRITICS:
-            raise ConfigError(f"pi.critic: {self.critic!r}; allowed: {', '.join(PI_CRITICS)}")
-        if not self.temperature > 0:
-            raise ConfigError(f"pi.temperature: must be > 0, got {self.temperature}")
-        if self.critic == "dot" and self.temperature != 1.0:
-            raise ConfigError(f"pi.temperature: only pi.critic=cosine uses a temperature "
-                              f"(the dot critic learns its scale); got {self.temperature} "
-                              f"with pi.critic=dot")
-        if not self.reward_weight >= 0:
-            raise ConfigError(f"pi.reward_weight: must be >= 0, got {self.reward_weight}")
-        if self.reduction not in REDUCTIONS:
-            raise ConfigError(f"pi.reduction: {self.reduction!r}; allowed: {', '.join(REDUCTIONS)}")
-        if self.reward_normalization not in REWARD_NORMALIZATIONS:
-            raise ConfigError(f"pi.reward_normalization: {self.reward_normalization!r}; "
-                              f"allowed: {', '.join(REWARD_NORMALIZATIONS)}")
-        if self.max_grad_norm is not None and not self.max_grad_norm > 0:
-            raise ConfigError(f"pi.max_grad_norm: must be > 0 or null, got {self.max_grad_norm}")
-        if self.grad_clip not in GRAD_CLIPS:
-            raise ConfigError(f"pi.grad_clip: {self.grad_clip!r}; allowed: {', '.join(GRAD_CLIPS)}")
-        if not self.weight_decay >= 0:
-            raise ConfigError(f"pi.weight_decay: must be >= 0, got {self.weight_decay}")
-
-
-@dataclass
-class ReplayConfig:
-    """The replay buffer of recorded rollouts (section ``replay``)."""
-
-    capacity_steps: int = 100_000      # stored observations; 336 MB with two 24x32 cameras
-    depth_format: str = "uint16_mm"    # uint16_mm, float16 or float32
-    min_valid_starts: int = 1          # PI steps wait until the buffer holds this many starts
-
-    def validate(self) -> None:
-        if int(self.capacity_steps) < 2:
-            raise ConfigError(f"replay.capacity_steps: must be >= 2, got {self.capacity_steps}")
-        if self.depth_format not in DEPTH_FORMATS:
-            raise ConfigError(f"replay.depth_format: {self.depth_format!r}; allowed: "
-                              f"{', '.join(DEPTH_FORMATS)}")
-        if int(self.min_valid_starts) < 1:
-            raise ConfigError(f"replay.min_valid_starts: must be >= 1, "
-                              f"got {self.min_valid_starts}")
-
-
-SAC_ENCODERS = ("paper", "identity")
-SAC_ACTIVATIONS = ("tanh", "relu")
-
-
-@dataclass
-class SACConfig:
-    """SAC settings (config section ``sac``); defaults follow Haarnoja et al. 2018 and
-    stable-baselines3, except the actor's hidden sizes, which are the paper's head."""
-
-    steps_per_iteration: int = 1000    # env steps per logged iteration (whole episodes)
-    batch_size: int = 256
-    learning_rate: float = 3e-4        # actor, critic (with phi) and temperature
-    gamma: float = 0.99
-    tau: float = 0.005
-    learning_starts: int = 100         # uniform random actions for the first env steps
-    train_freq: int = 1                # env steps between rounds of gradient steps
-    gradient_steps: int = 1            # gradient steps per round
-    critic_hidden: list[int] = field(default_factory=lambda: [256, 256])
-    actor_hidden: list[int] | None = None   # None: policy.head_hidden (the paper's 64, 32)
-    actor_activation: str = "tanh"     # the paper's head uses tanh
-    encoder: str = "paper"             # paper: phi; identity: the flat observation
-    init_alpha: float = 1.0
-    learn_alpha: bool = True
-    target_entropy: float | None = None  # None: -dim(A)
-    log_std_min: float = -20.0
-    log_std_max: float = 2.0
-    max_grad_norm: float | None = None
-    pi_every: int = 1                  # PI-SAC: one PI step every pi_every SAC steps
-
-    def validate(self) -> None:
-        for name in ("steps_per_iteration", "batch_size", "train_freq", "gradient_steps",
-                     "pi_every"):
-            if int(getattr(self, name)) < 1:
-                raise ConfigError(f"sac.{name}: must be an integer >= 1, "
-                                  f"got {getattr(self, name)}")
-        if int(self.learning_starts) < 0:
-            raise ConfigError(f"sac.learning_starts: must be >= 0, got {self.learning_starts}")
-        if not self.learning_rate > 0:
-            raise ConfigError(f"sac.learning_rate: must be > 0, got {self.learning_rate}")
-        if not 0.0 <= self.gamma <= 1.0:
-            raise ConfigError(f"sac.gamma: must be in [0, 1], got {self.gamma}")
-        if not 0.0 < self.tau <= 1.0:
-            raise ConfigError(f"sac.tau: must be in (0, 1], got {self.tau}")
-        if not self.init_alpha > 0:
-            raise ConfigError(f"sac.init_alpha: must be > 0, got {self.init_alpha}")
-        if not self.log_std_min < self.log_std_max:
-            raise ConfigError(f"sac.log_std_min: must be < sac.log_std_max, got "
-                              f"{self.log_std_min} and {self.log_std_max}")
-        if self.max_grad_norm is not None and not self.max_grad_norm > 0:
-            raise ConfigError(f"sac.max_grad_norm: must be > 0 or null, got {self.max_grad_norm}")
-        if self.encoder not in SAC_ENCODERS:
-            raise ConfigError(f"sac.encoder: {self.encoder!r}; allowed: {', '.join(SAC_ENCODERS)}")
-        if self.actor_activation not in SAC_ACTIVATIONS:
-            raise ConfigError(f"sac.actor_activation: {self.actor_activation!r}; allowed: "
-                              f"{', '.join(SAC_ACTIVATIONS)}")
-        for name in ("critic_hidden", "actor_hidden"):
-            sizes = getattr(self, name)
-            if sizes is None and name == "actor_hidden":
-                continue
-            if not sizes or any(int(h) < 1 for h in sizes):
-                raise ConfigError(f"sac.{name}: a non-empty list of sizes >= 1, got {sizes}")
-
-
-# algo -> the sections it reads beyond the common ones; `register_algorithm_sections` adds one
-ALGORITHM_SECTIONS: dict[str, dict[str, Any]] = {
-    "ars": {},
-    "ars_e2e": {},
-    "piars": {"pi": PIConfig, "replay": ReplayConfig},
-    "sac": {"sac": SACConfig, "replay": ReplayConfig},
-    "pisac": {"sac": SACConfig, "replay": ReplayConfig, "pi": PIConfig},
-}
-
-
-# algo -> the common sections it never reads: its dumped config (config.yaml, --print-config)
-# leaves them out, and its presets must not set them (SAC steps one env in the learner).
-IGNORED_SECTIONS: dict[str, tuple[str, ...]] = {
-    "sac": ("ars", "backend"),
-    "pisac": ("ars", "backend"),
-}
-
-
-def register_algorithm_sections(algo: str, sections: dict[str, Any]) -> None:
-    """The sections of a new algorithm: name -> dataclass or "module:Dataclass"."""
-    ALGORITHM_SECTIONS[algo] = dict(sections)
-
-
-def algorithm_sections(algo: str) -> dict[str, type]:
-    if algo not in ALGORITHM_SECTIONS:
-        raise ConfigError(f"algo={algo!r} is unknown (allowed: {', '.join(ALGORITHM_SECTIONS)})")
-    return {name: resolve(cls, f"config section {name!r} of algo={algo}")
-            for name, cls in ALGORITHM_SECTIONS[algo].items()}
-
-
 def resolve_top_directions(variant: str, num_directions: int, top: int | None) -> int:
     """b for a variant: all directions for V1/V2, `top` (default all) for the -t variants."""
     if variant not in VARIANTS:
@@ -312,11 +148,26 @@ class Config:
     extra: dict[str, Any] = field(default_factory=dict)  # sections registered by algorithms
 
     def __getattr__(self, name: str) -> Any:
-        # Algorithm sections read like the built-in ones: cfg.pi.k, cfg.replay, cfg.sac.
-        extra = self.__dict__.get("extra") or {}
-        if name in extra:
-            return extra[name]
-        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        # The one way to read an algorithm's section, like the common ones: cfg.pi.k,
+        # cfg.replay, cfg.sac. A config built in code without it gets the section's defaults
+        # (kept, so that edits to them stay); the section is checked on every read, since such
+        # a config never went through `validate`.
+        extra = self.__dict__.get("extra")
+        section = extra.get(name) if isinstance(extra, dict) else None
+        if section is None:
+            entry = ALGORITHMS.get(self.__dict__.get("algo"))
+            if entry is None or name not in entry.sections or not isinstance(extra, dict):
+                raise AttributeError(f"{type(self).__name__!r} object has no attribute "
+                                     f"{name!r}")
+            section = extra[name] = algorithm_sections(self.algo)[name]()
+        _check_section(section)
+        return section
+
+
+def _check_section(section: Any) -> None:
+    check = getattr(section, "validate", None)
+    if callable(check):
+        check()
 
 
 # ---------------------------------------------------------------- parsing
@@ -428,41 +279,28 @@ def parse_config(data: dict[str, Any]) -> Config:
     data = dict(data)
     algo = data.get("algo", Config.algo)
     sections = algorithm_sections(algo) if isinstance(algo, str) else {}
-    if "pi" in sections and "k" in {f.name for f in dataclasses.fields(sections["pi"])}:
-        data = _with_task_pi_k(data)
     extra = {}
     for name, section_cls in sections.items():
-        extra[name] = from_dict(section_cls, data.pop(name, None) or {}, name)
+        section = _with_task_defaults(data.pop(name, None) or {}, section_cls, data.get("env"))
+        extra[name] = from_dict(section_cls, section, name)
     data.pop("extra", None)
     cfg = from_dict(Config, data)
     cfg.extra = extra
     return cfg
 
 
-# The PI horizon k per task (paper Appendix A.1): 30 on indoor navigation, whose task needs a
-# longer planning horizon, 5 on every other task.
-INDOOR_NAVIGATION_PI_K = 30
-DEFAULT_PI_K = 5
-
-
-def default_pi_k(env_id: str) -> int:
-    """k = 30 on indoor navigation (whatever the engine or version), 5 on every other task."""
-    task = env_id.rpartition("/")[2]
-    return INDOOR_NAVIGATION_PI_K if task.startswith("IndoorNavigation") else DEFAULT_PI_K
-
-
-def _with_task_pi_k(data: dict[str, Any]) -> dict[str, Any]:
-    """``data`` with ``pi.k`` set to the task's k when the config does not set it."""
-    pi = data.get("pi")
-    if pi is None:
-        pi = {}
-    if not isinstance(pi, dict) or pi.get("k") is not None:
-        return data  # set explicitly (or malformed: from_dict names the field)
-    env = data.get("env")
+def _with_task_defaults(section: Any, section_cls: type, env: Any) -> Any:
+    """``section`` with the values its class takes from the task (``task_defaults(env_id)``,
+    e.g. the PI horizon k) where the config leaves them unset or null."""
+    task_defaults = getattr(section_cls, "task_defaults", None)
+    if task_defaults is None or not isinstance(section, dict):
+        return section  # nothing to fill (or malformed: from_dict names the field)
     env_id = env.get("id", EnvConfig.id) if isinstance(env, dict) else EnvConfig.id
     if not isinstance(env_id, str):
-        return data  # from_dict reports env.id
-    return {**data, "pi": {**pi, "k": default_pi_k(env_id)}}
+        return section  # from_dict reports env.id
+    filled = {key: value for key, value in task_defaults(env_id).items()
+              if section.get(key) is None}
+    return {**section, **filled}
 
 
 def set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
@@ -559,25 +397,10 @@ def load_config(preset: str | None = None, config_file: str | Path | None = None
 
 def validate(cfg: Config, check_env: bool = True) -> None:
     """Checks across fields and against the outside world (the environment registry)."""
-    if cfg.algo not in ALGORITHM_SECTIONS:
+    if cfg.algo not in ALGORITHMS:
         raise ConfigError(f"algo={cfg.algo!r} is unknown "
-                          f"(allowed: {', '.join(ALGORITHM_SECTIONS)})")
-    a = cfg.ars
-    if a.num_directions < 1:
-        raise ConfigError(f"ars.num_directions={a.num_directions} must be a positive integer")
-    resolve_top_directions(a.variant, a.num_directions, a.top_directions)
-    _positive("ars.step_size", a.step_size)
-    _positive("ars.noise_std", a.noise_std)
-    _positive("ars.noise_table_size", a.noise_table_size)
-    if a.obs_clip is not None:
-        _positive("ars.obs_clip", a.obs_clip)
-    if not 0.0 <= a.record_fraction <= 1.0:
-        raise ConfigError(f"ars.record_fraction={a.record_fraction} must be in [0, 1]")
-    for name in ("adam_beta1", "adam_beta2"):
-        beta = getattr(a, name)
-        if not 0.0 <= beta < 1.0:
-            raise ConfigError(f"ars.{name}={beta} must be in [0, 1)")
-    _positive("ars.adam_eps", a.adam_eps)
+                          f"(allowed: {', '.join(ALGORITHMS)})")
+    cfg.ars.validate()
     _positive("env.max_episode_steps", cfg.env.max_episode_steps)
     _positive("eval.every", cfg.eval.every)
     if cfg.eval.max_episode_steps is not None:
@@ -596,9 +419,7 @@ def validate(cfg: Config, check_env: bool = True) -> None:
         raise ConfigError(f"policy.name={cfg.policy.name!r} is unknown "
                           f"(allowed: {', '.join(POLICIES)})")
     for section in cfg.extra.values():  # the algorithm's own sections (pi, replay, sac)
-        check = getattr(section, "validate", None)
-        if callable(check):
-            check()
+        _check_section(section)
     if check_env:
         check_env_id(cfg.env.id)
         check_env_kwargs(cfg.env.id, cfg.env.kwargs)
@@ -619,6 +440,6 @@ def check_env_id(env_id: str) -> None:
 
 def dump_config(cfg: Config) -> str:
     data = to_dict(cfg)
-    for name in IGNORED_SECTIONS.get(cfg.algo, ()):
+    for name in ignored_sections(cfg.algo):
         data.pop(name, None)
     return yaml.safe_dump(data, sort_keys=False)

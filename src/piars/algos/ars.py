@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 
-from piars.config import VARIANTS, resolve_top_directions  # noqa: F401  (part of this API)
 from piars.errors import ConfigError
 from piars.runtime.noise import NoiseTable
 

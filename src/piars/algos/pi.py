@@ -31,17 +31,104 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
-from piars.config import PIConfig
-from piars.errors import CheckpointError
+from piars.errors import CheckpointError, ConfigError
 from piars.moments import Moments
 from piars.nets.encoder import Encoder, init_parameters
+from piars.nets.pi_heads import CRITICS as PI_CRITICS
 from piars.nets.pi_heads import PIAuxiliary
 from piars.nets.tensors import as_float_tensor
+
+# The PI horizon k per task (paper Appendix A.1): 30 on indoor navigation, whose task needs a
+# longer planning horizon, 5 on every other task.
+INDOOR_NAVIGATION_PI_K = 30
+DEFAULT_PI_K = 5
+
+
+def default_pi_k(env_id: str) -> int:
+    """k = 30 on indoor navigation (whatever the engine or version), 5 on every other task."""
+    task = env_id.rpartition("/")[2]
+    return INDOOR_NAVIGATION_PI_K if task.startswith("IndoorNavigation") else DEFAULT_PI_K
+
+
+REDUCTIONS = ("sum", "mean")
+REWARD_NORMALIZATIONS = ("running", "none")
+# How pi.max_grad_norm clips: "global", the norm of all gradients together; "per_tensor", each
+# parameter tensor's gradient on its own (as the authors' released code does).
+GRAD_CLIPS = ("global", "per_tensor")
+
+
+@dataclass
+class PIConfig:
+    """PI settings (section ``pi``); defaults are the paper's.
+
+    ``k``: the default here is 5; a run config that does not set ``pi.k`` gets the task's k
+    from `default_pi_k` when it loads (30 for indoor navigation).
+    """
+
+    k: int = 5
+    batch_size: int = 512
+    learning_rate: float = 1e-4
+    steps_per_iteration: int = 2
+    # "dot": f = dot(z^past, z^future), only z^past normalised (the paper's). "cosine": both
+    # normalised and divided by ``temperature`` (logits capped at +-1/temperature).
+    critic: str = "dot"
+    temperature: float = 1.0
+    reward_weight: float = 1.0
+    reduction: str = "sum"
+    max_grad_norm: float | None = None
+    grad_clip: str = "global"
+    # An L2 penalty weight_decay * sum(p^2) / 2 over the encoder and the auxiliary networks,
+    # added to the loss before the gradients are clipped (not AdamW's decoupled decay).
+    weight_decay: float = 0.0
+    # "running": the reward loss sees (r - mean) / std with the running moments of every reward
+    # sampled so far, so its weight against InfoNCE does not depend on the task's reward units
+    # (per-step progress rewards of ~0.01 m otherwise make it vanish). "none": raw rewards.
+    reward_normalization: str = "running"
+
+    @staticmethod
+    def task_defaults(env_id: str) -> dict[str, Any]:
+        """What the config loader sets from the task when a config leaves it unset (or null)."""
+        return {"k": default_pi_k(env_id)}
+
+    def validate(self) -> None:
+        if int(self.k) < 1:
+            raise ConfigError(f"pi.k: must be an integer >= 1, got {self.k}")
+        if int(self.batch_size) < 2:
+            raise ConfigError(f"pi.batch_size: InfoNCE needs in-batch negatives, so >= 2, "
+                              f"got {self.batch_size}")
+        if not self.learning_rate > 0:
+            raise ConfigError(f"pi.learning_rate: must be > 0, got {self.learning_rate}")
+        if int(self.steps_per_iteration) < 0:
+            raise ConfigError(f"pi.steps_per_iteration: must be >= 0, "
+                              f"got {self.steps_per_iteration}")
+        if self.critic not in PI_CRITICS:
+            raise ConfigError(f"pi.critic: {self.critic!r}; allowed: {', '.join(PI_CRITICS)}")
+        if not self.temperature > 0:
+            raise ConfigError(f"pi.temperature: must be > 0, got {self.temperature}")
+        if self.critic == "dot" and self.temperature != 1.0:
+            raise ConfigError(f"pi.temperature: only pi.critic=cosine uses a temperature "
+                              f"(the dot critic learns its scale); got {self.temperature} "
+                              f"with pi.critic=dot")
+        if not self.reward_weight >= 0:
+            raise ConfigError(f"pi.reward_weight: must be >= 0, got {self.reward_weight}")
+        if self.reduction not in REDUCTIONS:
+            raise ConfigError(f"pi.reduction: {self.reduction!r}; allowed: {', '.join(REDUCTIONS)}")
+        if self.reward_normalization not in REWARD_NORMALIZATIONS:
+            raise ConfigError(f"pi.reward_normalization: {self.reward_normalization!r}; "
+                              f"allowed: {', '.join(REWARD_NORMALIZATIONS)}")
+        if self.max_grad_norm is not None and not self.max_grad_norm > 0:
+            raise ConfigError(f"pi.max_grad_norm: must be > 0 or null, got {self.max_grad_norm}")
+        if self.grad_clip not in GRAD_CLIPS:
+            raise ConfigError(f"pi.grad_clip: {self.grad_clip!r}; allowed: {', '.join(GRAD_CLIPS)}")
+        if not self.weight_decay >= 0:
+            raise ConfigError(f"pi.weight_decay: must be >= 0, got {self.weight_decay}")
+
 
 # Below this the reward std is taken as 1 (a batch of equal rewards would divide by 0).
 MIN_REWARD_STD = 1e-6

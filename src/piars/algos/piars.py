@@ -29,18 +29,16 @@ import numpy as np
 
 from piars.algos.ars_algorithm import env_spaces, search_network_config
 from piars.algos.interface import ARS_CURVE_LABELS, Counters, EvalEpisode, IterationResult
-from piars.algos.pi import PITrainer
+from piars.algos.pi import PIConfig, PITrainer
 from piars.algos.search import ParameterSearch
-from piars.config import Config, PIConfig, ReplayConfig
+from piars.config import Config
 from piars.errors import ConfigError
 from piars.nets.encoder import PROPRIO_KEY, as_observation_dict
 from piars.nets.policy import VisualPolicy, make_visual_policy
 from piars.runtime.backends import Backend
 from piars.runtime.noise import STREAM_INIT, stream_rng, torch_generator
-from piars.runtime.replay import ReplayBuffer
+from piars.runtime.replay import ReplayBuffer, ReplayConfig
 from piars.runtime.rollout import RolloutResult
-
-__all__ = ["PIARS", "ReplayConfig", "make_piars"]
 
 # Seed streams of this module; far from the engine's small numbers so they never collide.
 STREAM_PI_INIT = 101
@@ -55,10 +53,8 @@ class PIARS:
     curve_labels = ARS_CURVE_LABELS
 
     def __init__(self, config: Config, backend: Backend | None = None) -> None:
-        self.pi_config: PIConfig = config.extra.get("pi") or PIConfig()
-        self.replay_config: ReplayConfig = config.extra.get("replay") or ReplayConfig()
-        self.pi_config.validate()
-        self.replay_config.validate()
+        self.pi_config: PIConfig = config.pi
+        self.replay_config: ReplayConfig = config.replay
         if not config.ars.record_fraction > 0:
             raise ConfigError(f"ars.record_fraction={config.ars.record_fraction}: algo=piars "
                               "trains phi on recorded rollouts, so it must be in (0, 1] "

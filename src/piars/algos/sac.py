@@ -38,6 +38,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -46,8 +47,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from piars.algos.pi import PITrainer
-from piars.config import PIConfig, SACConfig
+from piars.algos.pi import PIConfig, PITrainer
 from piars.errors import ConfigError
 from piars.nets.encoder import PROPRIO_KEY, Encoder, ObservationBatch, init_parameters
 from piars.nets.head import PolicyHead, rescale_action
@@ -59,6 +59,68 @@ from piars.nets.policy import (
 )
 from piars.nets.sac_heads import GaussianHead, IdentityEncoder, TwinQ, squashed_log_prob
 from piars.nets.tensors import as_float_tensor
+
+SAC_ENCODERS = ("paper", "identity")
+SAC_ACTIVATIONS = ("tanh", "relu")
+
+
+@dataclass
+class SACConfig:
+    """SAC settings (config section ``sac``); defaults follow Haarnoja et al. 2018 and
+    stable-baselines3, except the actor's hidden sizes, which are the paper's head."""
+
+    steps_per_iteration: int = 1000    # env steps per logged iteration (whole episodes)
+    batch_size: int = 256
+    learning_rate: float = 3e-4        # actor, critic (with phi) and temperature
+    gamma: float = 0.99
+    tau: float = 0.005
+    learning_starts: int = 100         # uniform random actions for the first env steps
+    train_freq: int = 1                # env steps between rounds of gradient steps
+    gradient_steps: int = 1            # gradient steps per round
+    critic_hidden: list[int] = field(default_factory=lambda: [256, 256])
+    actor_hidden: list[int] | None = None   # None: policy.head_hidden (the paper's 64, 32)
+    actor_activation: str = "tanh"     # the paper's head uses tanh
+    encoder: str = "paper"             # paper: phi; identity: the flat observation
+    init_alpha: float = 1.0
+    learn_alpha: bool = True
+    target_entropy: float | None = None  # None: -dim(A)
+    log_std_min: float = -20.0
+    log_std_max: float = 2.0
+    max_grad_norm: float | None = None
+    pi_every: int = 1                  # PI-SAC: one PI step every pi_every SAC steps
+
+    def validate(self) -> None:
+        for name in ("steps_per_iteration", "batch_size", "train_freq", "gradient_steps",
+                     "pi_every"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"sac.{name}: must be an integer >= 1, "
+                                  f"got {getattr(self, name)}")
+        if int(self.learning_starts) < 0:
+            raise ConfigError(f"sac.learning_starts: must be >= 0, got {self.learning_starts}")
+        if not self.learning_rate > 0:
+            raise ConfigError(f"sac.learning_rate: must be > 0, got {self.learning_rate}")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ConfigError(f"sac.gamma: must be in [0, 1], got {self.gamma}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ConfigError(f"sac.tau: must be in (0, 1], got {self.tau}")
+        if not self.init_alpha > 0:
+            raise ConfigError(f"sac.init_alpha: must be > 0, got {self.init_alpha}")
+        if not self.log_std_min < self.log_std_max:
+            raise ConfigError(f"sac.log_std_min: must be < sac.log_std_max, got "
+                              f"{self.log_std_min} and {self.log_std_max}")
+        if self.max_grad_norm is not None and not self.max_grad_norm > 0:
+            raise ConfigError(f"sac.max_grad_norm: must be > 0 or null, got {self.max_grad_norm}")
+        if self.encoder not in SAC_ENCODERS:
+            raise ConfigError(f"sac.encoder: {self.encoder!r}; allowed: {', '.join(SAC_ENCODERS)}")
+        if self.actor_activation not in SAC_ACTIVATIONS:
+            raise ConfigError(f"sac.actor_activation: {self.actor_activation!r}; allowed: "
+                              f"{', '.join(SAC_ACTIVATIONS)}")
+        for name in ("critic_hidden", "actor_hidden"):
+            sizes = getattr(self, name)
+            if sizes is None and name == "actor_hidden":
+                continue
+            if not sizes or any(int(h) < 1 for h in sizes):
+                raise ConfigError(f"sac.{name}: a non-empty list of sizes >= 1, got {sizes}")
 
 
 def _polyak(source: Sequence[torch.Tensor], target: Sequence[torch.Tensor], tau: float) -> None:

@@ -24,13 +24,14 @@ import numpy as np
 import torch
 
 from piars.algos.interface import Counters, EvalEpisode, IterationResult
-from piars.algos.sac import SACAgent
-from piars.config import Config, PIConfig, ReplayConfig, SACConfig
+from piars.algos.pi import PIConfig
+from piars.algos.sac import SACAgent, SACConfig
+from piars.config import Config
 from piars.nets.encoder import as_observation_dict
 from piars.nets.policy import observation_shapes, visual_policy_config
 from piars.runtime.episodes import run_episode
 from piars.runtime.noise import STREAM_ENV, STREAM_INIT, derive_seed, stream_rng, torch_generator
-from piars.runtime.replay import TransitionReplay, stack_observations
+from piars.runtime.replay import ReplayConfig, TransitionReplay, stack_observations
 from piars.runtime.rollout import make_env
 
 # Seed streams of this module (the engine uses 0-5, PI-ARS 101-102).
@@ -51,14 +52,9 @@ class SAC:
     def __init__(self, config: Config, use_pi: bool) -> None:
         self.name = self.label = "pisac" if use_pi else "sac"
         self.config = config
-        self.sac_config: SACConfig = config.extra.get("sac") or SACConfig()
-        self.replay_config: ReplayConfig = config.extra.get("replay") or ReplayConfig()
-        self.pi_config: PIConfig | None = None
-        if use_pi:
-            self.pi_config = config.extra.get("pi") or PIConfig()
-            self.pi_config.validate()
-        self.sac_config.validate()
-        self.replay_config.validate()
+        self.pi_config: PIConfig | None = config.pi if use_pi else None
+        self.sac_config: SACConfig = config.sac
+        self.replay_config: ReplayConfig = config.replay
         network = visual_policy_config(config.policy.name, config.policy.kwargs, config.algo)
 
         self.env = make_env(config.env.id, config.env.kwargs, config.env.max_episode_steps)

@@ -21,14 +21,9 @@ from typing import Any
 import numpy as np
 from torch import nn
 
-from piars.algos.ars import (
-    ars_update,
-    make_optimizer,
-    resolve_top_directions,
-    uses_normalization,
-)
+from piars.algos.ars import ars_update, make_optimizer, uses_normalization
 from piars.algos.interface import EvalEpisode
-from piars.config import Config
+from piars.config import Config, resolve_top_directions
 from piars.runtime.backends import Backend, make_backend
 from piars.runtime.noise import (
     STREAM_DIRECTIONS,

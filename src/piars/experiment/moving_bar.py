@@ -15,17 +15,17 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from piars.algos.pi import PIConfig
 from piars.config import (
     ARSConfig,
     BackendConfig,
     Config,
     EnvConfig,
     EvalConfig,
-    PIConfig,
     PolicyConfig,
-    ReplayConfig,
     TrainConfig,
 )
+from piars.runtime.replay import ReplayConfig
 
 MOVING_BAR_ID = "piars_check/MovingBar-v0"
 H, W = 8, 10

@@ -15,9 +15,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from piars.algorithm_registry import ALGORITHMS
 from piars.algos.ars import uses_normalization
 from piars.algos.ars_algorithm import search_network_config
-from piars.config import ALGORITHM_SECTIONS, Config, parse_config, read_yaml
+from piars.config import Config, parse_config, read_yaml
 from piars.errors import CheckpointError, ConfigError
 from piars.experiment.checkpoint import list_checkpoints, load_checkpoint
 from piars.nets.policy import make_visual_policy
@@ -36,7 +37,7 @@ def read_run_config(run_dir: Path | str) -> Config:
         raise ConfigError(f"RUN_DIR {str(run_dir)!r}: not a run folder ({str(path)!r} is missing)")
     data = read_yaml(path)
     algo = data.get("algo", Config.algo)
-    if algo in ALGORITHM_SECTIONS:
+    if algo in ALGORITHMS:
         return parse_config(data)
     # an unregistered algorithm: parse the common sections only; its own are not needed here
     core = {k: v for k, v in data.items() if k in Config.__dataclass_fields__ and k != "extra"}

@@ -24,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from piars.algorithm_registry import ignored_sections
 from piars.algos.interface import Algorithm, Counters
 from piars.algos.registry import make_algorithm
-from piars.config import IGNORED_SECTIONS, Config, dump_config
+from piars.config import Config, dump_config
 from piars.envs.kernels import cache_is_cold, run_workload
 from piars.envs.physics import DEFAULT_ENGINE
 from piars.experiment.checkpoint import (
@@ -84,7 +85,7 @@ def clear_failed_start(run_dir: Path) -> None:
 def warm_kernels(cfg: Config) -> None:
     """Compile the simulator's kernels here, once, before rollout processes start, when the
     cache lacks them (each process would otherwise compile its own copy at its first reset)."""
-    if not cfg.env.id.startswith("piars/") or "backend" in IGNORED_SECTIONS.get(cfg.algo, ()):
+    if not cfg.env.id.startswith("piars/") or "backend" in ignored_sections(cfg.algo):
         return
     if cfg.backend.name == "serial" or cfg.backend.workers == 1 or not cache_is_cold():
         return
@@ -95,7 +96,7 @@ def warm_kernels(cfg: Config) -> None:
 def preflight(cfg: Config) -> None:
     """What can fail after the run folder is written, checked before it is: the backend's
     package (the Ray backend starts with the first rollouts)."""
-    if "backend" in IGNORED_SECTIONS.get(cfg.algo, ()):
+    if "backend" in ignored_sections(cfg.algo):
         return  # (SAC steps its one environment in this process)
     if cfg.backend.name == "ray" and not installed("ray"):
         raise MissingExtraError(missing_message("backend.name=ray (--backend ray)", "ray", "ray"))

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -35,6 +36,25 @@ from piars.errors import ConfigError
 
 DEPTH_FORMATS = ("uint16_mm", "float16", "float32")
 _UINT16_MAX = np.iinfo(np.uint16).max
+
+
+@dataclass
+class ReplayConfig:
+    """The replay buffer of recorded rollouts (section ``replay``)."""
+
+    capacity_steps: int = 100_000      # stored observations; 336 MB with two 24x32 cameras
+    depth_format: str = "uint16_mm"    # uint16_mm, float16 or float32
+    min_valid_starts: int = 1          # PI steps wait until the buffer holds this many starts
+
+    def validate(self) -> None:
+        if int(self.capacity_steps) < 2:
+            raise ConfigError(f"replay.capacity_steps: must be >= 2, got {self.capacity_steps}")
+        if self.depth_format not in DEPTH_FORMATS:
+            raise ConfigError(f"replay.depth_format: {self.depth_format!r}; allowed: "
+                              f"{', '.join(DEPTH_FORMATS)}")
+        if int(self.min_valid_starts) < 1:
+            raise ConfigError(f"replay.min_valid_starts: must be >= 1, "
+                              f"got {self.min_valid_starts}")
 
 
 def stack_observations(observations: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
