@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from mpc_model import continuous_model, discrete_model
 from piars.envs.control.gait import TROT, GaitScheduler
 from piars.envs.control.mpc import (
     ConvexMPC,
@@ -99,7 +100,7 @@ def test_condensing_matches_a_rollout_least_squares(solver: str) -> None:
     sol = mpc.solve(state, des, FEET, schedule)
     assert sol.ok
 
-    a_d, b_d = mpc.discrete_model(state.roll_rad, state.pitch_rad, FEET)
+    a_d, b_d = discrete_model(mpc.params, state.roll_rad, state.pitch_rad, FEET)
     x0 = np.concatenate(
         (
             [0.03, -0.02, 0.0, 0.0, 0.0, 0.45],
@@ -159,8 +160,8 @@ def test_condensing_matches_a_rollout_least_squares(solver: str) -> None:
 def test_zero_order_hold_is_exact() -> None:
     mpc = ConvexMPC()
     roll, pitch = 0.1, -0.2
-    a_d, b_d = mpc.discrete_model(roll, pitch, FEET)
-    a_c, b_c = mpc._continuous_model(roll, pitch, FEET)
+    a_d, b_d = discrete_model(mpc.params, roll, pitch, FEET)
+    a_c, b_c = continuous_model(mpc.params, roll, pitch, FEET)
     aug = np.zeros((25, 25))
     aug[:13, :13] = a_c
     aug[:13, 13:] = b_c

@@ -373,12 +373,6 @@ class ConvexMPC:
         self._reg = p.force_regularization * self._mg**2
         # Linear acceleration per unit force (m*g units): g.
         self._linear_acc = self._mg / p.mass_kg
-        self._a_cont = np.zeros((STATE_DIM, STATE_DIM))
-        self._a_cont[3:6, 9:12] = np.eye(3)
-        self._a_cont[11, 12] = 1.0
-        self._b_cont = np.zeros((STATE_DIM, 3 * NUM_LEGS))
-        for leg in range(NUM_LEGS):
-            self._b_cont[9:12, 3 * leg : 3 * leg + 3] = np.eye(3) / p.mass_kg
 
         self._instances: dict[int, StanceQP] = {}
         # Previous solution, per (step, leg): forces in units of m*g, and the 5 duals.
@@ -394,47 +388,6 @@ class ConvexMPC:
         self._prev_y[:] = 0.0
         self._prev_on[:] = False
         self._have_prev = False
-
-    # -- model -----------------------------------------------------------------------------
-
-    def discrete_model(
-        self, roll_rad: float, pitch_rad: float, foot_positions_yaw: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Exact zero-order-hold (A_d, B_d) of the model linearised at the given attitude."""
-        a_c, b_c = self._continuous_model(roll_rad, pitch_rad, foot_positions_yaw)
-        a_d, gamma = self._zoh(a_c, self.dt_s)
-        return a_d, gamma @ b_c
-
-    def _continuous_model(
-        self, roll_rad: float, pitch_rad: float, foot_positions_yaw: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        a_c = self._a_cont
-        cp = math.cos(pitch_rad)
-        # Euler-angle rates from the world angular velocity for R = Rz Ry Rx at yaw = 0.
-        a_c[0:3, 6:9] = [[1.0 / cp, 0.0, 0.0], [0.0, 1.0, 0.0], [math.tan(pitch_rad), 0.0, 1.0]]
-        rot = rotation_roll_pitch(roll_rad, pitch_rad)
-        inv_inertia_yaw = (rot * self._inv_inertia_body) @ rot.T
-        r = foot_positions_yaw
-        # Cross-product matrices [r]x (r x f = [r]x f) of all four lever arms at once.
-        skew = np.zeros((NUM_LEGS, 3, 3))
-        skew[:, 0, 1] = -r[:, 2]
-        skew[:, 0, 2] = r[:, 1]
-        skew[:, 1, 0] = r[:, 2]
-        skew[:, 1, 2] = -r[:, 0]
-        skew[:, 2, 0] = -r[:, 1]
-        skew[:, 2, 1] = r[:, 0]
-        b_c = self._b_cont
-        b_c[6:9, :] = np.matmul(inv_inertia_yaw, skew).transpose(1, 0, 2).reshape(3, 12)
-        return a_c, b_c
-
-    @staticmethod
-    def _zoh(a_c: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        # A^3 = 0 for this model, so expm(A dt) and its integral have three terms.
-        a2 = a_c @ a_c
-        eye = np.eye(a_c.shape[0])
-        a_d = eye + a_c * dt_s + a2 * (dt_s**2 / 2.0)
-        gamma = eye * dt_s + a_c * (dt_s**2 / 2.0) + a2 * (dt_s**3 / 6.0)
-        return a_d, gamma
 
     # -- solve -----------------------------------------------------------------------------
 
