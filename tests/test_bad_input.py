@@ -113,7 +113,7 @@ CASES: list[tuple[str, list[str], str]] = [
     ("override-into-a-value", ["--preset", PRESET, "ars.num_directions.x=3"],
      "piars: error: override 'ars.num_directions.x': ars.num_directions is not a section"),
     ("unknown-flag", ["--preset", PRESET, "--frobnicate"],
-     "piars: error: unrecognized argument: --frobnicate"),
+     "piars train: error: unrecognized argument: --frobnicate"),
     ("preset-and-config", ["--preset", PRESET, "--config", "{tmp}/bad.yaml"],
      "piars train: error: argument --config: not allowed with argument --preset"),
     ("run-dir-not-empty", ["--preset", PRESET, "--run-dir", "{tmp}/full"],
@@ -142,6 +142,8 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "empty").mkdir()
     (tmp_path / "nockpt").mkdir()
     (tmp_path / "nockpt" / "config.yaml").write_text("algo: ars\nenv:\n  id: Swimmer-v5\n")
+    # A row logged, yet no checkpoint: not a failed start, which --resume would start again.
+    (tmp_path / "nockpt" / "metrics.csv").write_text("iteration,episodes\n1,8\n")
     monkeypatch.chdir(tmp_path)  # nothing may land in the repository's runs/
     return tmp_path
 

@@ -69,7 +69,7 @@ LAYERS: list[set[str]] = [
     {"piars.plugins", "piars.extras"},
     {"piars.algorithm_registry"},           # names the algorithms' code, imports none of it
     {"piars.envs", "piars.nets"},           # the simulator and the networks, independent
-    {"piars.env_kwargs"},                   # the environments' keyword rules, for all above
+    {"piars.env_kwargs"},                   # a config's env.kwargs against the env's factory
     {"piars.env_api", "piars.runtime", "piars.sb3"},
     {"piars.config"},
     {"piars.algos"},
