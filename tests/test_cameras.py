@@ -8,6 +8,7 @@ import pytest
 
 from physics_worlds import ENGINES, box, box_world
 from piars.envs.depth import NO_NOISE
+from piars.envs.physics.multiray import depth_image_multiray
 from piars.envs.sensors.cameras import (
     BELLY_MOUNT_POSITION_BASE_M,
     FRONT_MOUNT_POSITION_BASE_M,
@@ -170,7 +171,7 @@ def test_mujoco_ray_casting_matches_mj_multiray_with_the_robot_in_view(task):
             eye, forward, up = camera.pose_world(robot.base_position_world,
                                                  robot.base_quaternion_xyzw)
             view = camera.depth_view(eye, forward, up)
-            fast, reference = world.depth_image(view), world.depth_image_multiray(view)
+            fast, reference = world.depth_image(view), depth_image_multiray(world, view)
             assert np.abs(fast - reference).max() < 1e-5
             assert (reference < camera.config.far_m).mean() > 0.5  # it sees something
         if task != "UnevenSteppingStones":

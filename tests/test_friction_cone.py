@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from physics_worlds import add_free_box, free_box_position
 from piars.envs.physics import make_world
 from piars.envs.physics.settings import PhysicsSettings
 from piars.envs.terrains.layout import Box, TerrainLayout
@@ -25,15 +26,15 @@ def _diagonal_slide_m(friction_cone: str | None, force_over_weight: float) -> fl
     world.add_terrain(TerrainLayout(
         boxes=(), floor_height_m=0.0, floor_is_ground=True, spawn_xy_m=(0.0, 0.0),
         spawn_yaw_rad=0.0, moving=(), floor_half_extents_xy_m=(5.0, 5.0)))
-    index = world.add_free_box(Box((0.0, 0.0, 0.05), (0.1, 0.1, 0.05)), MASS_KG)
+    index = add_free_box(world, Box((0.0, 0.0, 0.05), (0.1, 0.1, 0.05)), MASS_KG)
     world.finalize()
     world.advance(round(0.2 / world.time_step_s))  # settle on the floor
-    start = world.free_box_position(index)
+    start = free_box_position(world, index)
     body = world.model.body(f"free_box_{index}").id
     force_n = force_over_weight * MASS_KG * physics.gravity_mps2
     world.data.xfrc_applied[body, :2] = force_n / math.sqrt(2.0)
     world.advance(round(1.0 / world.time_step_s))
-    slide = float(np.linalg.norm(world.free_box_position(index)[:2] - start[:2]))
+    slide = float(np.linalg.norm(free_box_position(world, index)[:2] - start[:2]))
     world.close()
     return slide
 

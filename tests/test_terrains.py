@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from physics_worlds import add_free_box, free_box_position
 from piars.envs.physics import ENGINES, DepthView, make_world
 from piars.envs.physics.settings import PhysicsSettings
 from piars.envs.terrains import indoor_navigation, moving_platforms, quincuncial_piles
@@ -186,9 +187,9 @@ def test_moving_platform_carries_a_box_resting_on_it(world):
         centre = np.asarray(m.box.centre_world_m) + m.offset_m(0.0)
         top = centre[2] + m.box.half_extents_m[2]
         start.append(np.array([centre[0], centre[1], top + 0.1]))
-        probes.append(world.add_free_box(Box(tuple(start[-1]), (0.1, 0.1, 0.1)), mass_kg=25.0))
+        probes.append(add_free_box(world, Box(tuple(start[-1]), (0.1, 0.1, 0.1)), mass_kg=25.0))
     world.finalize()
-    start = [world.free_box_position(p) for p in probes]  # as built (before any step)
+    start = [free_box_position(world, p) for p in probes]  # as built (before any step)
     control_steps = round(0.01 / world.time_step_s)
     for i in range(150):  # 1.5 s in control-sized stretches of 10 ms
         world.advance(control_steps)
@@ -198,7 +199,7 @@ def test_moving_platform_carries_a_box_resting_on_it(world):
         platform = platforms[k]
         target = np.asarray(m.box.centre_world_m) + m.offset_m(1.5)
         assert np.abs(platform - target).max() < 0.01  # the platform follows its motion
-        box = world.free_box_position(probe)
+        box = free_box_position(world, probe)
         moved = target - (np.asarray(m.box.centre_world_m) + m.offset_m(0.0))
         # The box rode along: it moved with the platform and still rests on it.
         assert np.abs((box - p0) - moved).max() < 0.03

@@ -26,6 +26,7 @@ import numpy as np  # noqa: E402
 import piars.envs  # noqa: E402, F401  (registers the tasks)
 from piars.envs.depth import DepthNoiseParams, DepthRange, add_sensor_noise, process_depth  # noqa: E402
 from piars.envs.physics import ENGINES  # noqa: E402
+from piars.envs.physics.multiray import depth_image_multiray  # noqa: E402
 
 TASKS = ["piars/UnevenSteppingStones-v0", "piars/QuincuncialPiles-v0",
          "piars/MovingPlatforms-v0", "piars/IndoorNavigation-v0"]
@@ -68,7 +69,7 @@ def main() -> None:
                 if engine == "mujoco":
                     view = camera.depth_view(*camera.pose_world(robot.base_position_world,
                                                                 robot.base_quaternion_xyzw))
-                    multiray = _median_ms(lambda v=view, w=world: w.depth_image_multiray(v),
+                    multiray = _median_ms(lambda v=view, w=world: depth_image_multiray(w, v),
                                           args.repeats)
                     line += f" multiray_ms={multiray:.3f}"
                 print(line, flush=True)

@@ -77,12 +77,8 @@ TOE_CONDIM = 3
 SOLVER_TOLERANCE = 1e-8
 PLATFORM_SERVO_OMEGA_RADPS = 100.0
 PLATFORM_SERVO_DAMPING_RATIO = 0.7
-_NO_HIT = -1
 _WARN_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)  # an index into MjData.warning
 ROBOT_PREFIX = "laikago/"  # the robot's names in the world model
-_ALL_GROUPS = np.ones(6, dtype=np.uint8)
-_TERRAIN_GROUPS = np.zeros(6, dtype=np.uint8)
-_TERRAIN_GROUPS[laikago_model.TERRAIN_GEOM_GROUP] = 1
 
 # |x| below which 12 squares cannot overflow: set_motor_command's finiteness test then needs no
 # dot product (numpy's, whose result decides, is used above it).
@@ -198,7 +194,6 @@ class MuJoCoWorld:
         self._external_force_base: np.ndarray | None = None
         self._ray_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._robot_pose: tuple[np.ndarray, float] | None = None
-        self._free_boxes: list[str] = []
 
     # ------------------------------------------------------------- building
     def reset(self, keep_robot: bool = False) -> None:
@@ -218,7 +213,6 @@ class MuJoCoWorld:
         spec.visual.global_.offwidth = 1280
         spec.visual.global_.offheight = 960
         self._spec = spec
-        self._free_boxes: list[str] = []
         self._platform_kv = 0.0
         self._moving = []
         self._time_s = 0.0
@@ -284,26 +278,6 @@ class MuJoCoWorld:
             act.biasprm[:3] = [0.0, -kp, -kv]
         self._moving = list(layout.moving)
         self._platform_kv = kv
-
-    def add_free_box(self, box: Box, mass_kg: float) -> int:
-        """A loose box that falls, slides and rides (tests); returns its index."""
-        body = self._spec.worldbody.add_body()
-        body.name = f"free_box_{len(self._free_boxes)}"
-        body.pos = list(box.centre_world_m)
-        body.quat = _yaw_quat_wxyz(box.yaw_rad)
-        body.add_freejoint()
-        self._add_box_geom(body, box, centre=(0.0, 0.0, 0.0))
-        geom = body.geoms[0]
-        geom.quat = [1.0, 0.0, 0.0, 0.0]
-        geom.mass = mass_kg
-        # It collides like the robot: with the terrain, not with other loose boxes' group.
-        geom.contype = laikago_model.ROBOT_CONTYPE
-        geom.conaffinity = laikago_model.ROBOT_CONAFFINITY
-        self._free_boxes.append(body.name)
-        return len(self._free_boxes) - 1
-
-    def free_box_position(self, index: int) -> np.ndarray:
-        return self.data.xpos[self.model.body(self._free_boxes[index]).id].copy()
 
     def platform_positions(self) -> np.ndarray:
         """(N, 3) centres of the moving boxes, in layout order."""
@@ -571,16 +545,9 @@ class MuJoCoWorld:
             self._ray_cache[key] = grid
         return grid
 
-    def _ray_directions(self, view: DepthView) -> np.ndarray:
-        """(H*W, 3) ray directions in the camera frame (x right, y up, z forward), scaled so
-        that their forward component is 1: a ray's hit distance is then the planar depth."""
-        u, v = self._ray_grid(view)
-        uu, vv = np.meshgrid(u, v)
-        return np.stack([uu.ravel(), vv.ravel(), np.ones(uu.size)], axis=1)
-
     def depth_image(self, view: DepthView) -> np.ndarray:
         """Planar depth by ray casting: `raycast.planar_depth` (numba) over the geoms in front
-        of the camera; `depth_image_multiray` is MuJoCo's own, slower, equivalent."""
+        of the camera; `piars.envs.physics.multiray` is MuJoCo's own, slower, equivalent."""
         forward = np.asarray(view.forward_world, dtype=np.float64)
         up = np.asarray(view.up_world, dtype=np.float64)
         f, u = forward.tolist(), up.tolist()  # right = forward x up, without np.cross's cost
@@ -595,24 +562,6 @@ class MuJoCoWorld:
                              d.geom_xpos[geoms], d.geom_xmat[geoms], m.geom_size[geoms],
                              m.geom_rbound[geoms], float(view.far_m), out)
         return out.reshape(view.height_px, view.width_px).astype(np.float32)
-
-    def depth_image_multiray(self, view: DepthView) -> np.ndarray:
-        """The same image from `mujoco.mj_multiRay` (the reference the tests compare with)."""
-        forward = np.asarray(view.forward_world, dtype=np.float64)
-        up = np.asarray(view.up_world, dtype=np.float64)
-        right = np.cross(forward, up)
-        rays = self._ray_directions(view)
-        vec = rays @ np.stack([right, up, forward])  # (N, 3) world directions
-        n = vec.shape[0]
-        geom = np.empty(n, dtype=np.int32)
-        dist = np.empty(n, dtype=np.float64)
-        groups = _ALL_GROUPS if view.sees_robot else _TERRAIN_GROUPS
-        mujoco.mj_multiRay(self.model, self.data, np.asarray(view.eye_world, dtype=np.float64),
-                           vec.ravel(), groups, 1, -1, geom, dist, None, n,
-                           view.far_m * float(np.linalg.norm(vec, axis=1).max()))
-        depth = np.where((geom == _NO_HIT) | (dist > view.far_m) | (dist < 0.0), view.far_m,
-                         dist)
-        return depth.reshape(view.height_px, view.width_px).astype(np.float32)
 
     def _update_render_scene(self, eye_world, target_world, up_world, fov_deg: float,
                              width_px: int, height_px: int) -> mujoco.Renderer:

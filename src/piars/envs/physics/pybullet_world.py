@@ -155,7 +155,6 @@ class PyBulletWorld:
         self.floor_body_id = -1
         self.static_body_ids, self.moving_body_ids, self._constraints = [], [], []
         self._moving = []
-        self._free_boxes: list[int] = []
         self._time_s = 0.0
         self._command = None
         self._external_force_base = None
@@ -204,15 +203,6 @@ class PyBulletWorld:
         self._moving = list(layout.moving)
         self._motion_centres = np.array([m.box.centre_world_m for m in self._moving]
                                         ).reshape(-1, 3)
-
-    def add_free_box(self, box: Box, mass_kg: float) -> int:
-        """A loose box that falls, slides and rides (tests); returns its index."""
-        self._free_boxes.append(create_box_body(self.client, box, mass_kg=mass_kg))
-        return len(self._free_boxes) - 1
-
-    def free_box_position(self, index: int) -> np.ndarray:
-        return np.asarray(pybullet.getBasePositionAndOrientation(
-            self._free_boxes[index], physicsClientId=self.client)[0])
 
     def platform_positions(self) -> np.ndarray:
         """(N, 3) centres of the moving boxes, in layout order."""

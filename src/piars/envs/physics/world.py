@@ -23,7 +23,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from piars.envs.terrains.layout import Box, TerrainLayout
+from piars.envs.terrains.layout import TerrainLayout
 
 
 @dataclass(frozen=True)
@@ -81,15 +81,9 @@ class PhysicsWorld(Protocol):
     def add_robot(self, base_position_world: np.ndarray, yaw_rad: float, standing_q: np.ndarray,
                   foot_friction: float) -> None: ...
 
-    def add_free_box(self, box: Box, mass_kg: float) -> int:
-        """A loose box that falls, slides and rides on the terrain (tests); its index."""
-        ...
-
     def finalize(self) -> None:
         """Called once the terrain and the robot are in."""
         ...
-
-    def free_box_position(self, index: int) -> np.ndarray: ...
 
     def platform_positions(self) -> np.ndarray:
         """(N, 3) centres of the moving boxes, in layout order."""
