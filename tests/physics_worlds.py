@@ -37,7 +37,7 @@ def add_free_box(world, box: Box, mass_kg: float) -> int:
     returns the handle `free_box_position` takes (on MuJoCo the n of body free_box_<n>)."""
     if world.engine == "mujoco":
         import piars.envs.physics.mujoco_laikago as laikago_model
-        from piars.envs.physics.mujoco_world import _yaw_quat_wxyz
+        from piars.envs.physics.mujoco_model import _yaw_quat_wxyz
 
         index = sum(body.name.startswith("free_box_") for body in world._spec.worldbody.bodies)
         body = world._spec.worldbody.add_body()

@@ -46,7 +46,7 @@ from piars.envs.control.swing import swing_foot_state, swing_foot_states
 from piars.envs.depth import DepthNoiseParams, DepthRange, add_sensor_noise
 from piars.envs.physics import MotorCommand
 from piars.envs.physics import mujoco_laikago as names
-from piars.envs.physics.mujoco_world import ROBOT_PREFIX
+from piars.envs.physics.mujoco_model import ROBOT_PREFIX
 from piars.envs.robot.kinematics import (
     damped_joint_rates,
     foot_positions_and_jacobians_base,

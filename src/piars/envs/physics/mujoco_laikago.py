@@ -10,7 +10,7 @@ joint axes, joint offsets and the toe spheres are the URDF's, to the digit. What
   faster than meshes and are what the body-contact termination needs;
 - the fixed toe links are fused into the shanks (`fusestatic`), so each leg is three bodies;
   the toe sphere is still its own geom, which is how a foot contact is told from a shank one;
-- 12 `general` actuators carry the motor model (see `piars.envs.physics.mujoco_world`).
+- 12 `general` actuators carry the motor model (see `piars.envs.physics.mujoco_step`).
 
 The model is built once per process and kept as MJCF text; every reset parses that text into a
 fresh `MjSpec`, adds the terrain and compiles (a few milliseconds, no mesh files involved).
@@ -105,7 +105,7 @@ def robot_mjcf() -> str:
         for geom in toe_body.geoms:
             geom.name = f"toe_{leg}"
             # The toe's friction is used alone (priority), as PyBullet multiplies it with the
-            # terrain's 1.0; condim 3: sliding friction only (see mujoco_world for why).
+            # terrain's 1.0; condim 3: sliding friction only (see mujoco_model for why).
             geom.priority = 1
             geom.condim = 3
             # Bullet reports a toe as touching up to ~2 mm above the ground (its contact points
@@ -127,7 +127,7 @@ def robot_mjcf() -> str:
         act.target = joint_name
         act.trntype = mujoco.mjtTrn.mjTRN_JOINT
         # force = gain * act + bias0 + bias1 * q + bias2 * qd, act integrating ctrl (the swing
-        # target velocity); all of it is set per control update (mujoco_world).
+        # target velocity); all of it is set per control update (mujoco_step).
         act.dyntype = mujoco.mjtDyn.mjDYN_INTEGRATOR
         act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
         act.biastype = mujoco.mjtBias.mjBIAS_AFFINE

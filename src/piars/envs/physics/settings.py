@@ -38,7 +38,7 @@ class PhysicsSettings:
     friction_cone: str | None = None
     gravity_mps2: float = 9.81
     foot_friction: float = 1.0
-    # PyBullet only (MuJoCo's toes have condim 3, sliding friction alone: see mujoco_world).
+    # PyBullet only (MuJoCo's toes have condim 3, sliding friction alone: see mujoco_model).
     # The URDF's 0.1 lets each stance toe resist up to 0.1 m x its normal force (~10 N m) of
     # spin, which locks the body's yaw in a trot; a rubber foot with a ~1 cm patch resists ~1 N m.
     foot_spinning_friction: float = 0.01
