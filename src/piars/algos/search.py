@@ -26,12 +26,11 @@ from piars.algos.ars import (
     ars_update,
     cosine,
     make_optimizer,
-    resolve_top_directions,
     split_gradient_cosine,
     uses_normalization,
 )
 from piars.algos.interface import EvalEpisode
-from piars.config import Config
+from piars.config import Config, resolve_top_directions
 from piars.errors import ConfigError
 from piars.runtime.backends import Backend, make_backend
 from piars.runtime.noise import (

@@ -24,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from piars.algorithm_registry import ignored_sections
 from piars.algos.interface import Algorithm, Counters
 from piars.algos.registry import make_algorithm
-from piars.config import IGNORED_SECTIONS, Config, dump_config
+from piars.config import Config, dump_config
 from piars.envs.kernels import cache_is_cold, run_workload
 from piars.envs.physics import DEFAULT_ENGINE
 from piars.experiment.checkpoint import (
@@ -85,7 +86,7 @@ def clear_failed_start(run_dir: Path) -> None:
 def warm_kernels(cfg: Config) -> None:
     """Compile the simulator's kernels here, once, before rollout processes start, when the
     cache lacks them (each process would otherwise compile its own copy at its first reset)."""
-    if not cfg.env.id.startswith("piars/") or "backend" in IGNORED_SECTIONS.get(cfg.algo, ()):
+    if not cfg.env.id.startswith("piars/") or "backend" in ignored_sections(cfg.algo):
         return
     if cfg.backend.name == "serial" or cfg.backend.workers == 1 or not cache_is_cold():
         return
@@ -99,7 +100,7 @@ def preflight(cfg: Config, resume: bool = False) -> None:
     with the first rollouts)."""
     if cfg.init_from is not None and not resume:
         initial_network(cfg.init_from, cfg.algo)
-    if "backend" in IGNORED_SECTIONS.get(cfg.algo, ()):
+    if "backend" in ignored_sections(cfg.algo):
         return  # (SAC steps its one environment in this process)
     if cfg.backend.name == "ray" and not installed("ray"):
         raise MissingExtraError(missing_message("backend.name=ray (--backend ray)", "ray", "ray"))

@@ -1,7 +1,7 @@
 """CPU cost of a video frame (`env.render()`), optionally of two source trees in alternation.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/render_speed.py
-    OPENBLAS_NUM_THREADS=1 python benchmarks/render_speed.py --trees OLD_CHECKOUT/src src --rounds 4
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/render_speed.py
+    OPENBLAS_NUM_THREADS=1 python benchmarks/dev/render_speed.py --trees OLD/src src --rounds 4
 
 Steps a task a few policy steps (action 0, seed 0), then times `--frames` calls of
 `env.render()` (the 480x360 video frame with its depth insets and markers) and, apart, the
