@@ -40,6 +40,7 @@ import numpy as np  # noqa: E402
 from piars.envs import paper_tasks, registered_camera_layout  # noqa: E402
 from piars.envs.locomotion_env import LocomotionEnvConfig  # noqa: E402
 from piars.envs.oracle import (  # noqa: E402
+    NOMINAL_FOOTHOLDS_XY,
     OracleParams,
     SensorLimitedOracle,
     SteppingStoneOracle,
@@ -51,6 +52,7 @@ from piars.envs.sensors.cameras import (  # noqa: E402
     d435_front_config,
     default_cameras,
 )
+from piars.envs.terrain_view import scene_heights_m  # noqa: E402
 from piars.experiment.evaluate import episode_seeds  # noqa: E402
 
 _FACTORIES = {
@@ -77,14 +79,56 @@ def sensor_cameras(course: str, front_pitch_deg: float | None = None,
     return front, belly
 
 
+class ExplainedSensorOracle(SensorLimitedOracle):
+    """The sensor-limited oracle noting every foothold it plans: the leg, where it lies from the
+    base (x, y in the yaw frame), whether the current frames saw it, the height planned and the
+    true ground there (-inf: a gap). The first foothold planned on ground that is not there, or
+    not within 1 cm of the planned height, is what a loss starts with (`first_wrong_foothold`).
+    """
+
+    def __init__(self, params: OracleParams | None = None, cameras=None) -> None:
+        super().__init__(params, cameras=cameras)
+        self.footholds: list[tuple[int, float, float, bool, float, float]] = []
+        self._env = None
+
+    def act(self, env) -> np.ndarray:
+        if self._env is not env or env.unwrapped.controller.gait.time_s == 0.0:
+            self.footholds.clear()  # a new episode
+        self._env = env
+        return super().act(env)
+
+    def _choose_group(self, terrain, rot, base_xy, group, wanted):
+        offsets_x, surfaces = super()._choose_group(terrain, rot, base_xy, group, wanted)
+        robot = self._env.unwrapped.robot
+        for leg, offset_x, surface in zip(group, offsets_x, surfaces, strict=True):
+            toe = base_xy + rot @ (NOMINAL_FOOTHOLDS_XY[leg] + (offset_x, wanted[1]))
+            true = float(scene_heights_m(self._env.unwrapped.scene, toe[:1], toe[1:])[0])
+            seen = bool(terrain.seen(toe[:1], toe[1:])[0])
+            from_base = rot.T @ (toe - robot.base_position_world[:2])
+            self.footholds.append((int(leg), float(from_base[0]), float(from_base[1]), seen,
+                                   float(surface), true))
+        return offsets_x, surfaces
+
+    def first_wrong_foothold(self) -> tuple[str, float, float] | None:
+        """(kind, x, y from the base) of the first foothold planned on ground not as planned."""
+        for leg, x, y, seen, planned, true in self.footholds:
+            if not math.isfinite(true) or abs(true - planned) > 0.01:
+                kind = (f"{'front' if leg < 2 else 'hind'} foot planned on "
+                        f"{'seen' if seen else 'unseen'} ground")
+                return kind, x, y
+        return None
+
+
 def make_policy(name: str, course: str, cameras: tuple[DepthCamera, ...],
-                params: OracleParams | None = None):
+                params: OracleParams | None = None, explain: bool = False):
     """``act(env)`` for a policy name; the sensor oracle sees through ``cameras``; both
-    oracles plan with ``params`` (None: the defaults)."""
+    oracles plan with ``params`` (None: the defaults). ``explain``: the sensor oracle notes
+    its footholds (`ExplainedSensorOracle`)."""
     if name == "oracle":
         return SteppingStoneOracle(params).act
     if name == "sensor_oracle":
-        return SensorLimitedOracle(params, cameras=cameras).act
+        make = ExplainedSensorOracle if explain else SensorLimitedOracle
+        return make(params, cameras=cameras).act
     return lambda env: np.zeros(20)
 
 
@@ -94,6 +138,9 @@ def run(make, policy, seeds: list[int], engine: str, verbose: bool = False,
     config = replace(LocomotionEnvConfig(), physics=physics)
     env = make(cameras=False, engine=engine, config=config)
     reasons: collections.Counter = collections.Counter()
+    causes: collections.Counter = collections.Counter()
+    explainer = getattr(policy, "__self__", None)
+    explainer = explainer if isinstance(explainer, ExplainedSensorOracle) else None
     successes, distances, lengths = 0, [], []
     cpu0 = time.process_time()
     for seed in seeds:
@@ -107,14 +154,24 @@ def run(make, policy, seeds: list[int], engine: str, verbose: bool = False,
         distances.append(float(info["base_position"][0]))
         lengths.append(float(info["time_s"]))
         reasons[info["termination_reason"]] += 1
+        cause = ""
+        if explainer is not None and not info["success"]:
+            first = explainer.first_wrong_foothold()
+            if first is None:
+                causes["no foothold planned on ground not as planned"] += 1
+                cause = "; no foothold planned on ground not as planned"
+            else:
+                causes[first[0]] += 1
+                cause = (f"; starts with a {first[0]} at x {first[1]:+.3f}, y {first[2]:+.3f} m "
+                         "from the base")
         if verbose:
             print(f"  seed {seed}: {info['termination_reason']} at "
-                  f"{info['time_s']:.1f} s, x {distances[-1]:.2f} m", flush=True)
+                  f"{info['time_s']:.1f} s, x {distances[-1]:.2f} m{cause}", flush=True)
     cpu_s = time.process_time() - cpu0
     env.close()
     return {"success_rate": successes / len(seeds), "mean_x_m": float(np.mean(distances)),
             "mean_length_s": float(np.mean(lengths)), "reasons": dict(reasons),
-            "cpu_s_per_sim_s": cpu_s / float(np.sum(lengths))}
+            "cpu_s_per_sim_s": cpu_s / float(np.sum(lengths)), "loss_causes": dict(causes)}
 
 
 def main() -> None:
@@ -140,6 +197,10 @@ def main() -> None:
     parser.add_argument("--plan-horizon-s", type=float, default=None,
                         help="both oracles: how far ahead the speed planner checks landings "
                              f"(default {OracleParams.plan_horizon_s})")
+    parser.add_argument("--explain-losses", action="store_true",
+                        help="sensor_oracle only: what each lost course starts with (the first "
+                             "foothold planned on ground not as planned: front or hind, seen "
+                             "or not)")
     parser.add_argument("--friction-cone", choices=["pyramid", "cone"], default=None,
                         help="default: the engine's (MuJoCo elliptic cone, Bullet pyramid)")
     parser.add_argument("--time-step-s", type=float, default=None,
@@ -154,13 +215,15 @@ def main() -> None:
             for name in args.policies:
                 t0 = time.perf_counter()
                 cameras = sensor_cameras(course, args.front_pitch_deg, args.belly_mount_x_m)
-                policy = make_policy(name, course, cameras, params)
+                policy = make_policy(name, course, cameras, params, args.explain_losses)
                 result = run(COURSES[course], policy, seeds, engine, args.verbose,
                              args.friction_cone, args.time_step_s)
                 print(f"{course:30s} {engine:8s} {name:13s} episodes {args.episodes:3d}  success "
                       f"{result['success_rate']:.2f}  mean final x {result['mean_x_m']:.2f} m  "
                       f"mean length {result['mean_length_s']:.1f} s  reasons "
                       f"{result['reasons']}  ({time.perf_counter() - t0:.0f} s)", flush=True)
+                if result["loss_causes"]:
+                    print(f"  losses start with: {result['loss_causes']}", flush=True)
                 print(f"RESULT course={course} engine={engine} policy={name} "
                       f"success={result['success_rate']:.3f} "
                       f"mean_final_x={result['mean_x_m']:.3f} "
