@@ -66,12 +66,18 @@ POLICIES = ("oracle", "sensor_oracle", "action0")
 
 
 def sensor_cameras(course: str, front_pitch_deg: float | None = None,
-                   belly_mount_x_m: float | None = None) -> tuple[DepthCamera, ...]:
+                   belly_mount_x_m: float | None = None,
+                   front_mount_m: tuple[float, float] | None = None) -> tuple[DepthCamera, ...]:
     """The course id's cameras, or a trial layout: the front camera at another pitch (seeing
-    the legs when pitched past 60 deg), the belly camera moved along x."""
+    the legs when pitched past 60 deg) or mounted elsewhere (x, z in the base frame), the belly
+    camera moved along x."""
     front, belly = default_cameras(layout=registered_camera_layout(course))
     if front_pitch_deg is not None:
         front = DepthCamera(d435_front_config(pitch_down_rad=math.radians(front_pitch_deg)))
+    if front_mount_m is not None:
+        mount = front.config.mount_position_base_m
+        front = DepthCamera(replace(front.config, sees_robot=True, mount_position_base_m=(
+            front_mount_m[0], mount[1], front_mount_m[1])))
     if belly_mount_x_m is not None:
         mount = belly.config.mount_position_base_m
         belly = DepthCamera(replace(belly.config,
@@ -192,6 +198,10 @@ def main() -> None:
     parser.add_argument("--front-pitch-deg", type=float, default=None,
                         help="sensor_oracle only: try the front camera at this pitch instead of "
                              "the course id's layout")
+    parser.add_argument("--front-mount-m", type=float, nargs=2, default=None,
+                        metavar=("X", "Z"),
+                        help="sensor_oracle only: try the front camera mounted at this x and z "
+                             "(base frame; it then renders the robot)")
     parser.add_argument("--belly-mount-x-m", type=float, default=None,
                         help="sensor_oracle only: try the belly camera at this x (base frame)")
     parser.add_argument("--plan-horizon-s", type=float, default=None,
@@ -214,7 +224,8 @@ def main() -> None:
         for engine in args.engine:
             for name in args.policies:
                 t0 = time.perf_counter()
-                cameras = sensor_cameras(course, args.front_pitch_deg, args.belly_mount_x_m)
+                cameras = sensor_cameras(course, args.front_pitch_deg, args.belly_mount_x_m,
+                                         args.front_mount_m)
                 policy = make_policy(name, course, cameras, params, args.explain_losses)
                 result = run(COURSES[course], policy, seeds, engine, args.verbose,
                              args.friction_cone, args.time_step_s)
