@@ -188,3 +188,28 @@ def test_piars_imports_inside_functions_say_why():
                  for name, line, inside in _imports(path)
                  if inside and not _commented(lines, line)]
     assert not bare, "local imports of piars code without a reason: " + "; ".join(bare)
+
+
+def _reachable(edges: dict[str, set[str]], start: set[str]) -> set[str]:
+    seen: set[str] = set()
+    todo = list(start)
+    while todo:
+        node = todo.pop()
+        if node not in seen:
+            seen.add(node)
+            todo.extend(edges.get(node, ()))
+    return seen
+
+
+def test_the_robot_side_imports_nothing_of_the_training_side():
+    """deploy sits above experiment in the stack, but a robot loads an exported file without
+    the training code: nothing in piars.deploy reaches piars.experiment, even through other
+    modules, and the file's loader (piars.nets.exported) needs only piars.errors."""
+    edges, where = _graph()
+    deploy = {m for m in edges if _layer(m) == "piars.deploy"}
+    reached = _reachable(edges, deploy)
+    training = sorted(m for m in reached if _layer(m) == "piars.experiment")
+    assert not training, f"piars.deploy reaches {training} " + "; ".join(
+        f"{a} imports {b} ({where[(a, b)]})" for a in sorted(reached) for b in sorted(edges[a])
+        if _layer(b) == "piars.experiment")
+    assert _reachable(edges, {"piars.nets.exported"}) == {"piars.nets.exported", "piars.errors"}

@@ -25,7 +25,7 @@ import torch
 from piars.deploy.robot import SensorReading
 from piars.envs.depth import DepthRange, process_depth, warm_up_inpainting
 from piars.errors import ConfigError
-from piars.experiment.export import load_exported
+from piars.nets.exported import load_exported
 
 
 class _FrameStacks:

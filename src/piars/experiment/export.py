@@ -4,7 +4,9 @@
 
 `export_policy` takes a run folder's policy (`piars.experiment.run_folder.load_trained_policy`:
 the network and the ARS engine's frozen observation normaliser) and writes ``policy.pt``
-(default ``RUN_DIR/export/``), a TorchScript `DeployablePolicy`:
+(default ``RUN_DIR/export/``): the network exports itself (`VisualPolicy.deployable`, a
+TorchScript-able `piars.nets.policy.DeployablePolicy` that runs the network's own forward pass),
+in the file format of `piars.nets.exported`:
 
     command = module(depth_front, depth_rear, proprio[, goal])
 
@@ -24,8 +26,6 @@ stacks, the action names and bounds, the proprio layout and the policy rate.
 from __future__ import annotations
 
 import argparse
-import copy
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -38,108 +38,20 @@ from piars.errors import ConfigError
 from piars.experiment.pretrained import resolve_run_dir
 from piars.experiment.run_folder import TrainedPolicy, load_trained_policy
 from piars.extras import MissingExtraError, installed, missing_message
-from piars.nets.encoder import GOAL_KEY, PROPRIO_KEY
-from piars.nets.head import rescale_action
-from piars.nets.policy import VisualPolicy
 
-METADATA_FILE = "piars.json"
-CAMERA_KEYS = ("depth_front", "depth_rear")
+# the file format lives with the networks (the robot side reads it without this module);
+# load_exported and METADATA_FILE are named here too for the export command's users
+from piars.nets.exported import (  # noqa: F401
+    EXPORT_FORMAT,
+    METADATA_FILE,
+    load_exported,
+    save_exported,
+)
+from piars.nets.policy import DEPLOY_CAMERA_KEYS, DeployablePolicy, VisualPolicy
+
+CAMERA_KEYS = DEPLOY_CAMERA_KEYS
 OUTPUT_HEIGHT_PX = 24
 OUTPUT_WIDTH_PX = 32
-
-
-# ---------------------------------------------------------------------- the exported module
-def _module_copy(module: nn.Module) -> nn.Module:
-    copied = copy.deepcopy(module).float().eval()
-    copied.requires_grad_(False)  # inference only: outputs convert to numpy directly
-    return copied
-
-
-class DeployablePolicy(nn.Module):
-    """Processed depth frames and raw proprio -> the high-level command; TorchScript-able.
-
-    Inputs (one time step, unbatched): ``depth_front``, ``depth_rear``: (24, 32) frames from
-    `process_depth`, or (C, 24, 32) stacks oldest first for policies trained on C-frame stacks;
-    ``proprio``: (48,) as in `piars.envs.locomotion_env`; ``goal``: (2,) for navigation
-    policies, else None. Output: the command (20,) within the action bounds (for our
-    environments [-1, 1]; see the metadata).
-    """
-
-    def __init__(self, network: nn.Module, snapshot: Any, frame_stack: int = 1) -> None:
-        super().__init__()
-        if not isinstance(network, VisualPolicy):
-            raise ConfigError(f"export: the run's policy is a {type(network).__name__}; only the "
-                              "paper's visual network (policy.name=visual) can be exported")
-        encoder = network.encoder
-        if tuple(encoder.camera_keys) != CAMERA_KEYS:
-            raise ConfigError(f"export: the policy must see the two cameras {CAMERA_KEYS}, it "
-                              f"sees {tuple(encoder.camera_keys)}")
-        self.frame_stack = int(frame_stack)
-        self.proprio_dim = int(encoder.proprio_dim)
-        self.goal_dim = int(encoder.goal_dim)
-        self.front_cnn = _module_copy(encoder.cnns["depth_front"])
-        self.rear_cnn = _module_copy(encoder.cnns["depth_rear"])
-        self.projection = _module_copy(encoder.projection)
-        self.head_mlp = _module_copy(network.head.mlp)
-        self.register_buffer("action_low", network.head.action_low.detach().clone().float())
-        self.register_buffer("action_high", network.head.action_high.detach().clone().float())
-
-        # Normalisation statistics, float64 as in the rollouts: the engine's frozen snapshot
-        # (V2 variants), else the encoder's own buffers when it normalises internally.
-        shapes = encoder.observation_shapes
-        stats: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
-        clip = None
-        for key, shape in shapes.items():
-            mean = torch.zeros(shape, dtype=torch.float64)
-            std = torch.ones(shape, dtype=torch.float64)
-            if snapshot is not None and key in snapshot.mean:
-                mean = torch.as_tensor(np.asarray(snapshot.mean[key]), dtype=torch.float64)
-                std = torch.as_tensor(np.asarray(snapshot.std[key]), dtype=torch.float64)
-                clip = snapshot.clip
-            elif snapshot is None and encoder.normalize:
-                mean = encoder.normalizer.stats[key].mean.detach().clone()
-                std = encoder.normalizer.std(key).detach().clone()
-                clip = encoder.normalizer.clip
-            stats[key] = (mean.reshape(shape), std.reshape(shape))
-        self.clip = float(clip) if clip is not None else -1.0  # -1: no clipping
-        self.register_buffer("front_mean", stats["depth_front"][0])
-        self.register_buffer("front_std", stats["depth_front"][1])
-        self.register_buffer("rear_mean", stats["depth_rear"][0])
-        self.register_buffer("rear_std", stats["depth_rear"][1])
-        self.register_buffer("proprio_mean", stats[PROPRIO_KEY][0])
-        self.register_buffer("proprio_std", stats[PROPRIO_KEY][1])
-        goal = stats.get(GOAL_KEY, (torch.zeros(1, dtype=torch.float64),
-                                    torch.ones(1, dtype=torch.float64)))
-        self.register_buffer("goal_mean", goal[0])
-        self.register_buffer("goal_std", goal[1])
-
-    def _normalize(self, x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
-        out = (x.to(torch.float64) - mean) / std
-        if self.clip > 0:
-            out = out.clamp(-self.clip, self.clip)
-        return out.to(torch.float32)
-
-    def forward(self, depth_front: torch.Tensor, depth_rear: torch.Tensor,
-                proprio: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
-        if proprio.shape[-1] != self.proprio_dim:
-            raise ValueError(f"proprio: expected {self.proprio_dim} values")
-        if depth_front.dim() == 2:  # one (24, 32) frame: the channel axis of (1, 24, 32)
-            depth_front = depth_front.unsqueeze(0)
-            depth_rear = depth_rear.unsqueeze(0)
-        front = self._normalize(depth_front, self.front_mean, self.front_std)
-        rear = self._normalize(depth_rear, self.rear_mean, self.rear_std)
-        p = self._normalize(proprio.reshape(1, -1), self.proprio_mean, self.proprio_std)
-        z_v = torch.cat([self.front_cnn(front.unsqueeze(0)), self.rear_cnn(rear.unsqueeze(0))],
-                        dim=-1)
-        parts = [z_v, p]
-        if self.goal_dim > 0:
-            if goal is None:
-                raise ValueError("goal: this policy needs the (2,) goal vector")
-            parts.append(self._normalize(goal.reshape(1, -1), self.goal_mean, self.goal_std))
-        z = torch.tanh(self.projection(torch.cat(parts, dim=-1)))
-        squashed = torch.tanh(self.head_mlp(torch.cat([z, p], dim=-1)))
-        command = rescale_action(squashed, self.action_low, self.action_high)
-        return command[0]
 
 
 def _metadata(trained: TrainedPolicy) -> dict[str, Any]:
@@ -157,7 +69,7 @@ def _metadata(trained: TrainedPolicy) -> dict[str, Any]:
             "pitch_down_rad": cam.pitch_down_rad, "roll_rad": cam.roll_rad,
         }
     meta = {
-        "format": "piars-export/1",
+        "format": EXPORT_FORMAT,
         "env_id": trained.env_id, "algo": trained.config.algo,
         "iteration": trained.iteration, "checkpoint": str(trained.checkpoint),
         "policy_dt_s": trained.policy_dt_s, "cameras": cameras,
@@ -172,12 +84,21 @@ def _metadata(trained: TrainedPolicy) -> dict[str, Any]:
 
 
 def build_deployable(trained: TrainedPolicy) -> DeployablePolicy:
+    """The run's network as its own deployable module (`VisualPolicy.deployable`), with the
+    engine's frozen normaliser of the rollouts."""
+    network = trained.network
+    if not isinstance(network, VisualPolicy):
+        raise ConfigError(f"export: the run's policy is a {type(network).__name__}; only the "
+                          "paper's visual network (policy.name=visual) can be exported")
     for key in CAMERA_KEYS:
         if key not in trained.camera_configs:
             raise ConfigError(f"export: the task has no camera {key!r} (its depth range goes "
                               "into the metadata)")
     stacks = {cam.frame_stack for cam in trained.camera_configs.values()} or {1}
-    return DeployablePolicy(trained.network, trained.snapshot, max(stacks)).eval()
+    snapshot = trained.snapshot
+    if snapshot is None:
+        return network.deployable(frame_stack=max(stacks))
+    return network.deployable(snapshot.mean, snapshot.std, snapshot.clip, max(stacks))
 
 
 def export_policy(run_dir: Path | str, out: Path | str | None = None, onnx: bool = False,
@@ -192,11 +113,9 @@ def export_policy(run_dir: Path | str, out: Path | str | None = None, onnx: bool
         raise MissingExtraError(missing_message("--onnx", "onnx", "onnx"))
     trained = load_trained_policy(run_dir, checkpoint)
     module = build_deployable(trained)
-    scripted = torch.jit.script(module)
     meta = _metadata(trained)
     out = Path(out) if out is not None else Path(run_dir) / "export" / "policy.pt"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    torch.jit.save(scripted, str(out), _extra_files={METADATA_FILE: json.dumps(meta, indent=1)})
+    save_exported(module, out, meta)
     result: dict[str, Any] = {"torchscript": out, "onnx": None, "onnx_error": None,
                               "metadata": meta}
     if onnx:
@@ -231,20 +150,6 @@ def _export_onnx(module: DeployablePolicy, path: Path, meta: dict) -> dict[str, 
     except Exception as exc:  # exporter missing or operator unsupported: TorchScript suffices
         return {"onnx_error": f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}"}
     return {"onnx": path}
-
-
-def load_exported(path: Path | str) -> tuple[torch.jit.ScriptModule, dict[str, Any]]:
-    """The TorchScript module and its metadata."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"exported policy {str(path)!r} does not exist")
-    extra = {METADATA_FILE: ""}
-    try:
-        module = torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
-    except Exception:
-        raise ConfigError(f"exported policy {str(path)!r} is not a TorchScript file") from None
-    meta = json.loads(extra[METADATA_FILE]) if extra[METADATA_FILE] else {}
-    return module, meta
 
 
 # ---------------------------------------------------------------------------------- CLI

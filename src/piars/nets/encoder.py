@@ -51,6 +51,17 @@ def order_camera_keys(keys: Iterable[str]) -> tuple[str, ...]:
     return tuple(known + others)
 
 
+def normalize_observation(value: torch.Tensor, mean: torch.Tensor, std: torch.Tensor,
+                          clip: float | None) -> torch.Tensor:
+    """(value - mean) / std, cut to [-clip, clip] (none when clip is None), in value's dtype:
+    what `ObservationNormalizer` and the exported `piars.nets.policy.DeployablePolicy` apply
+    (TorchScript compiles it)."""
+    out = (value - mean.to(value.dtype)) / std.to(value.dtype)
+    if clip is not None:
+        out = out.clamp(-clip, clip)
+    return out
+
+
 class _KeyStatistics(nn.Module):
     """Running count, mean and sum of squared deviations of one observation key (buffers,
     float64), and the variance the forward pass divides by (derived from them by
@@ -84,6 +95,8 @@ class ObservationNormalizer(nn.Module):
     Before the first update the normaliser is the identity (mean 0, variance 1).
     """
 
+    __jit_unused_properties__ = ["keys"]  # its buffers go into an exported policy, not its code
+
     def __init__(
         self,
         shapes: Mapping[str, Sequence[int]],
@@ -108,13 +121,7 @@ class ObservationNormalizer(nn.Module):
         return self.stats[key].var.sqrt().clamp_min(self.min_std)
 
     def normalize(self, key: str, value: torch.Tensor) -> torch.Tensor:
-        stats = self.stats[key]
-        mean = stats.mean.to(value.dtype)
-        std = self.std(key).to(value.dtype)
-        out = (value - mean) / std
-        if self.clip is not None:
-            out = out.clamp(-self.clip, self.clip)
-        return out
+        return normalize_observation(value, self.stats[key].mean, self.std(key), self.clip)
 
     @torch.no_grad()
     def update(self, batch: ObservationBatch) -> None:
@@ -201,6 +208,8 @@ class Encoder(nn.Module):
     stacking; it may be empty. ``goal_dim`` > 0 adds the ``goal`` key next to proprio.
     """
 
+    __jit_unused_properties__ = ["future_dim"]  # TorchScript compiles `encode_prepared` only
+
     def __init__(
         self,
         camera_shapes: Mapping[str, Sequence[int]],
@@ -252,25 +261,32 @@ class Encoder(nn.Module):
             out[key] = self.normalizer.normalize(key, value) if self.normalize else value
         return out
 
-    def vision_features(self, prepared: Mapping[str, torch.Tensor]) -> torch.Tensor:
+    def vision_features(self, prepared: dict[str, torch.Tensor]) -> torch.Tensor:
         """phi_v: the concatenated camera features z^v_t, (B, 64 * cameras); (B, 0) if none."""
-        batch = prepared[PROPRIO_KEY].shape[0]
-        if not self.camera_keys:
-            return prepared[PROPRIO_KEY].new_zeros((batch, 0))
-        return torch.cat([self.cnns[key](prepared[key]) for key in self.camera_keys], dim=-1)
+        features: list[torch.Tensor] = []
+        for key, cnn in self.cnns.items():  # camera_keys order; TorchScript unrolls the loop
+            features.append(cnn(prepared[key]))
+        if len(features) == 0:
+            return prepared["proprio"].new_zeros((prepared["proprio"].shape[0], 0))
+        return torch.cat(features, dim=-1)
 
-    def project(self, prepared: Mapping[str, torch.Tensor], z_v: torch.Tensor) -> torch.Tensor:
-        parts = [z_v, prepared[PROPRIO_KEY]]
-        if self.goal_dim:
-            parts.append(prepared[GOAL_KEY])
+    def project(self, prepared: dict[str, torch.Tensor], z_v: torch.Tensor) -> torch.Tensor:
+        # the keys PROPRIO_KEY and GOAL_KEY as literals: TorchScript reads no module globals
+        parts = [z_v, prepared["proprio"]]
+        if self.goal_dim > 0:
+            parts.append(prepared["goal"])
         return torch.tanh(self.projection(torch.cat(parts, dim=-1)))
+
+    def encode_prepared(self, prepared: dict[str, torch.Tensor]) -> torch.Tensor:
+        """z_t of prepared (normalised) tensors: the part of phi that TorchScript compiles."""
+        return self.project(prepared, self.vision_features(prepared))
 
     def encode(self, obs: ObservationBatch) -> tuple[torch.Tensor, torch.Tensor]:
         """(z_t, normalised proprio): the head takes both."""
         prepared = self.prepare(obs)
-        z = self.project(prepared, self.vision_features(prepared))
-        return z, prepared[PROPRIO_KEY]
+        return self.encode_prepared(prepared), prepared[PROPRIO_KEY]
 
+    @torch.jit.unused  # dict of numpy or tensors; an exported policy calls `encode_prepared`
     def forward(self, obs: ObservationBatch) -> torch.Tensor:
         return self.encode(obs)[0]
 

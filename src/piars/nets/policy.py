@@ -8,6 +8,7 @@ ARS never perturbs them.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from collections.abc import Mapping
@@ -27,6 +28,7 @@ from piars.nets.encoder import (
     ObservationBatch,
     as_observation_dict,
     init_parameters,
+    normalize_observation,
     parameter_count,
 )
 from piars.nets.head import PolicyHead
@@ -106,10 +108,16 @@ class VisualPolicy(nn.Module):
         # A flat Box observation (MuJoCo) is treated as {"proprio": obs}.
         self.flat_observation = flat_observation
 
+    @torch.jit.unused  # numpy or dicts; an exported policy calls `forward_prepared`
     def forward(self, obs: ObservationBatch | torch.Tensor | np.ndarray) -> torch.Tensor:
         """A batch of observations (leading axis = batch) -> (B, action_dim)."""
-        z, proprio = self.encoder.encode(as_observation_dict(obs))
-        return self.head(torch.cat([z, proprio], dim=-1))
+        return self.forward_prepared(self.encoder.prepare(as_observation_dict(obs)))
+
+    def forward_prepared(self, prepared: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Prepared (normalised, float32) tensors -> (B, action_dim): phi, then theta; the one
+        forward pass of training, evaluation and the exported file (`deployable`)."""
+        z = self.encoder.encode_prepared(prepared)
+        return self.head(torch.cat([z, prepared["proprio"]], dim=-1))  # PROPRIO_KEY
 
     @torch.inference_mode()
     def act(self, obs: Mapping[str, np.ndarray] | np.ndarray) -> np.ndarray:
@@ -141,6 +149,19 @@ class VisualPolicy(nn.Module):
         normalizer.min_std = 1e-12
         self.encoder.normalize = True
 
+    def deployable(
+        self,
+        mean: Mapping[str, np.ndarray] | None = None,
+        std: Mapping[str, np.ndarray] | None = None,
+        clip: float | None = None,
+        frame_stack: int = 1,
+    ) -> DeployablePolicy:
+        """This network as a frozen TorchScript-able module for a robot (`DeployablePolicy`):
+        ``mean`` and ``std`` (per key) and ``clip`` are the ARS engine's normaliser snapshot
+        that the rollouts normalised with; without them the encoder's own statistics are used
+        when it normalises (else none)."""
+        return DeployablePolicy(self, mean, std, clip, frame_stack).eval()
+
     def searched_parameter_names(self, subset: str) -> list[str]:
         """Names (as in ``named_parameters``) of the parameters ARS searches for a subset."""
         if subset not in SEARCH_SUBSETS:
@@ -156,6 +177,96 @@ class VisualPolicy(nn.Module):
         counts["head"] = parameter_count(self.head)
         counts["total"] = parameter_count(self)
         return counts
+
+
+# The cameras of an exported policy, in the order of its arguments.
+DEPLOY_CAMERA_KEYS = ("depth_front", "depth_rear")
+
+
+class DeployablePolicy(nn.Module):
+    """Processed depth frames and raw proprio -> the high-level command; TorchScript-able.
+
+    ``command = module(depth_front, depth_rear, proprio[, goal])``, one time step, unbatched:
+    ``depth_front``, ``depth_rear``: (24, 32) frames from `piars.envs.depth.process_depth`, or
+    (C, 24, 32) stacks oldest first for policies trained on C-frame stacks; ``proprio``: (48,) as
+    in `piars.envs.locomotion_env`; ``goal``: (2,) for navigation policies, else None. Output:
+    the command (20,) within the action bounds. It normalises each input as the rollouts did (in
+    float64, the frozen statistics as buffers) and runs the network's own `forward_prepared`.
+    Build it with `VisualPolicy.deployable`.
+    """
+
+    def __init__(
+        self,
+        network: VisualPolicy,
+        mean: Mapping[str, np.ndarray] | None = None,
+        std: Mapping[str, np.ndarray] | None = None,
+        clip: float | None = None,
+        frame_stack: int = 1,
+    ) -> None:
+        super().__init__()
+        encoder = network.encoder
+        if tuple(encoder.camera_keys) != DEPLOY_CAMERA_KEYS:
+            raise ConfigError(f"export: the policy must see the two cameras "
+                              f"{DEPLOY_CAMERA_KEYS}, it sees {tuple(encoder.camera_keys)}")
+        self.frame_stack = int(frame_stack)
+        self.proprio_dim = int(encoder.proprio_dim)
+        self.goal_dim = int(encoder.goal_dim)
+        # Statistics, float64 as in the rollouts: the engine's frozen snapshot, else the
+        # encoder's own (by its floor, `ObservationNormalizer.std`) when it normalises.
+        stats: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+        used_clip = None
+        for key, shape in encoder.observation_shapes.items():
+            key_mean = torch.zeros(shape, dtype=torch.float64)
+            key_std = torch.ones(shape, dtype=torch.float64)
+            if mean is not None and std is not None and key in mean:
+                key_mean = torch.as_tensor(np.asarray(mean[key]), dtype=torch.float64)
+                key_std = torch.as_tensor(np.asarray(std[key]), dtype=torch.float64)
+                used_clip = clip
+            elif mean is None and encoder.normalize:
+                key_mean = encoder.normalizer.stats[key].mean.detach().clone()
+                key_std = encoder.normalizer.std(key).detach().clone()
+                used_clip = encoder.normalizer.clip
+            stats[key] = (key_mean.reshape(shape), key_std.reshape(shape))
+        self.clip = float(used_clip) if used_clip is not None else -1.0  # -1: no clipping
+        for name, key in (("front", "depth_front"), ("rear", "depth_rear"),
+                          ("proprio", PROPRIO_KEY), ("goal", GOAL_KEY)):
+            key_mean, key_std = stats.get(key, (torch.zeros(1, dtype=torch.float64),
+                                                torch.ones(1, dtype=torch.float64)))
+            self.register_buffer(f"{name}_mean", key_mean)
+            self.register_buffer(f"{name}_std", key_std)
+        frozen = copy.deepcopy(network).float().eval()
+        frozen.requires_grad_(False)  # inference only: outputs convert to numpy directly
+        frozen.encoder.normalize = False  # normalised here, in float64, as the rollouts did
+        self.network = frozen
+
+    def _normalize(self, x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
+        clip: float | None = None
+        if self.clip > 0:
+            clip = self.clip
+        return normalize_observation(x.to(torch.float64), mean, std, clip).to(torch.float32)
+
+    def forward(self, depth_front: torch.Tensor, depth_rear: torch.Tensor,
+                proprio: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:
+        if proprio.shape[-1] != self.proprio_dim:
+            raise ValueError(f"proprio: expected {self.proprio_dim} values")
+        if depth_front.dim() == 2:  # one (24, 32) frame: the channel axis of (1, 24, 32)
+            depth_front = depth_front.unsqueeze(0)
+            depth_rear = depth_rear.unsqueeze(0)
+        # PROPRIO_KEY and GOAL_KEY as literals: TorchScript reads no module globals
+        prepared: dict[str, torch.Tensor] = {
+            "depth_front": self._normalize(depth_front, self.front_mean,
+                                           self.front_std).unsqueeze(0),
+            "depth_rear": self._normalize(depth_rear, self.rear_mean,
+                                          self.rear_std).unsqueeze(0),
+            "proprio": self._normalize(proprio.reshape(1, -1), self.proprio_mean,
+                                       self.proprio_std),
+        }
+        if self.goal_dim > 0:
+            if goal is None:
+                raise ValueError("goal: this policy needs the (2,) goal vector")
+            prepared["goal"] = self._normalize(goal.reshape(1, -1), self.goal_mean,
+                                               self.goal_std)
+        return self.network.forward_prepared(prepared)[0]
 
 
 def observation_shapes(observation_space: gym.Space | Mapping) -> tuple[dict[str, tuple], bool]:
