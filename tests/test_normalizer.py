@@ -104,3 +104,21 @@ def test_clip_and_state_round_trip():
     other.load_state_dict(norm.state_dict())
     assert np.array_equal(other.snapshot()(np.array([100.0, -100.0])), [1.0, -1.0])
     assert np.array_equal(other.moments[FLAT_KEY].m2, norm.moments[FLAT_KEY].m2)
+
+
+def test_the_encoder_keeps_the_legacy_rule_by_the_same_function():
+    import torch
+
+    from piars.moments import floored_std
+    from piars.nets.encoder import ObservationNormalizer as EncoderNormalizer
+
+    std = np.array([0.0, 5e-9, 1e-3, 2.0])
+    assert np.array_equal(floored_std(std, None), [1.0, 1.0, 1e-3, 2.0])
+    assert np.array_equal(floored_std(std, NORMALIZER_MIN_STD), [1e-2, 1e-2, 1e-2, 2.0])
+    batch = np.array([[1.0, 0.0], [1.0, 2.0], [1.0, 4.0]])
+    engine = ObservationNormalizer(clip=None, min_std=None)
+    engine.merge([{"x": Moments.from_batch(batch)}])
+    encoder = EncoderNormalizer({"x": (2,)}, clip=None, min_std=None)
+    encoder.update({"x": torch.as_tensor(batch)})
+    np.testing.assert_array_equal(encoder.std("x").numpy(), engine.snapshot().std["x"])
+    assert np.array_equal(encoder.std("x").numpy(), [1.0, 2.0])

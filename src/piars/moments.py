@@ -24,6 +24,19 @@ import numpy as np
 NORMALIZER_MIN_STD = 1e-2
 NORMALIZER_CLIP = 10.0
 
+# The rule of checkpoints written before NORMALIZER_MIN_STD (their normaliser state has no
+# "min_std"): a std below this was taken as 1, any other used as it was, nothing clipped. Such
+# policies keep the rule they were trained with (the policy shipped from the first campaign).
+LEGACY_TINY_STD = 1e-8
+
+
+def floored_std(std: np.ndarray, min_std: float | None) -> np.ndarray:
+    """The one min-std rule of every observation normaliser: ``max(std, min_std)``; with
+    ``min_std`` None the legacy rule (a std below `LEGACY_TINY_STD` taken as 1)."""
+    if min_std is None:
+        return np.where(std < LEGACY_TINY_STD, 1.0, std)
+    return np.maximum(std, min_std)
+
 
 @dataclass
 class Moments:

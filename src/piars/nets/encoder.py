@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from piars.errors import ConfigError
-from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD, Moments
+from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD, Moments, floored_std
 from piars.nets.tensors import as_float_tensor
 
 PROPRIO_KEY = "proprio"
@@ -91,7 +91,9 @@ class ObservationNormalizer(nn.Module):
     so they are frozen while a policy rolls out. Elements whose standard deviation is below
     ``min_std`` (constant pixels, for example) are divided by ``min_std`` rather than blown up;
     normalised values are clipped to ``[-clip, clip]`` (no clipping when ``clip`` is None). The
-    defaults are the rule of every normaliser (`piars.moments.NORMALIZER_MIN_STD`).
+    floor is the one rule of every normaliser, `piars.moments.floored_std` (``min_std`` None:
+    the legacy rule), shared with the ARS engine's numpy normaliser
+    (`piars.runtime.normalizer`, which says why it is a class of its own).
     Before the first update the normaliser is the identity (mean 0, variance 1).
     """
 
@@ -101,12 +103,12 @@ class ObservationNormalizer(nn.Module):
         self,
         shapes: Mapping[str, Sequence[int]],
         clip: float | None = NORMALIZER_CLIP,
-        min_std: float = NORMALIZER_MIN_STD,
+        min_std: float | None = NORMALIZER_MIN_STD,
     ) -> None:
         super().__init__()
         if clip is not None and not clip > 0:
             raise ConfigError(f"policy.clip_observations: must be > 0 or null, got {clip}")
-        if not min_std > 0:
+        if min_std is not None and not min_std > 0:
             raise ConfigError(f"policy.min_std: must be > 0, got {min_std}")
         self.clip = clip
         self.min_std = min_std
@@ -118,7 +120,8 @@ class ObservationNormalizer(nn.Module):
         return tuple(self.shapes)
 
     def std(self, key: str) -> torch.Tensor:
-        return self.stats[key].var.sqrt().clamp_min(self.min_std)
+        """The std this key is divided by: the one rule, `piars.moments.floored_std`."""
+        return torch.from_numpy(floored_std(self.stats[key].var.sqrt().numpy(), self.min_std))
 
     def normalize(self, key: str, value: torch.Tensor) -> torch.Tensor:
         return normalize_observation(value, self.stats[key].mean, self.std(key), self.clip)

@@ -14,17 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD, Moments
+from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD, Moments, floored_std
 
 Observation = np.ndarray | Mapping[str, np.ndarray]
 
 # The key under which a flat (non-dict) observation is stored.
 FLAT_KEY = ""
-
-# The rule of checkpoints written before `piars.moments.NORMALIZER_MIN_STD` (their state has no
-# "min_std"): a std below this was taken as 1, any other used as it was, nothing clipped. Such
-# policies keep the rule they were trained with (the policy shipped from the first campaign).
-LEGACY_TINY_STD = 1e-8
 
 
 def _items(obs: Observation) -> Iterable[tuple[str, np.ndarray]]:
@@ -33,11 +28,6 @@ def _items(obs: Observation) -> Iterable[tuple[str, np.ndarray]]:
     return ((FLAT_KEY, obs),)
 
 
-def _std(moments: Moments, min_std: float | None) -> np.ndarray:
-    std = np.sqrt(moments.variance())
-    if min_std is None:
-        return np.where(std < LEGACY_TINY_STD, 1.0, std)
-    return np.maximum(std, min_std)
 
 
 @dataclass(frozen=True)
@@ -78,9 +68,16 @@ class MomentsCollector:
 
 
 class ObservationNormalizer:
-    """Running statistics on the learner; per key for dict observations. Normalises as every
-    normaliser does (`piars.moments.NORMALIZER_MIN_STD`, ``clip``); ``min_std`` None is the
-    legacy rule of old checkpoints (`LEGACY_TINY_STD`)."""
+    """Running statistics on the learner; per key for dict observations. Normalises by the one
+    rule (`piars.moments.floored_std`, then ``clip``); ``min_std`` None is the legacy rule of
+    old checkpoints (`piars.moments.LEGACY_TINY_STD`).
+
+    The network's buffer normaliser (`piars.nets.encoder.ObservationNormalizer`) divides by the
+    same `floored_std`; it stays a class of its own because this one lives on the learner in
+    numpy: its keys come from the rollouts (a flat observation's key is "", which a module's
+    buffers cannot be named), workers merge into it by moments and normalise numpy
+    observations with its frozen snapshot, and checkpoints hold it in their own format.
+    """
 
     def __init__(self, clip: float | None = NORMALIZER_CLIP,
                  min_std: float | None = NORMALIZER_MIN_STD) -> None:
@@ -90,7 +87,8 @@ class ObservationNormalizer:
 
     def snapshot(self) -> NormalizerSnapshot:
         mean = {k: m.mean.copy() for k, m in self.moments.items()}
-        std = {k: _std(m, self.min_std) for k, m in self.moments.items()}
+        std = {k: floored_std(np.sqrt(m.variance()), self.min_std)
+               for k, m in self.moments.items()}
         return NormalizerSnapshot(mean, std, self.clip)
 
     def merge(self, per_rollout: Iterable[Mapping[str, Moments]]) -> None:
