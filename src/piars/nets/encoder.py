@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from piars.errors import ConfigError
-from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD, Moments
+from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD, Moments, floored_std
 from piars.nets.tensors import as_float_tensor
 
 PROPRIO_KEY = "proprio"
@@ -49,6 +49,17 @@ def order_camera_keys(keys: Iterable[str]) -> tuple[str, ...]:
     known = [k for k in KNOWN_CAMERA_KEYS if k in keys]
     others = sorted(k for k in keys if k not in KNOWN_CAMERA_KEYS)
     return tuple(known + others)
+
+
+def normalize_observation(value: torch.Tensor, mean: torch.Tensor, std: torch.Tensor,
+                          clip: float | None) -> torch.Tensor:
+    """(value - mean) / std, cut to [-clip, clip] (none when clip is None), in value's dtype:
+    what `ObservationNormalizer` and the exported `piars.nets.policy.DeployablePolicy` apply
+    (TorchScript compiles it)."""
+    out = (value - mean.to(value.dtype)) / std.to(value.dtype)
+    if clip is not None:
+        out = out.clamp(-clip, clip)
+    return out
 
 
 class _KeyStatistics(nn.Module):
@@ -80,20 +91,24 @@ class ObservationNormalizer(nn.Module):
     so they are frozen while a policy rolls out. Elements whose standard deviation is below
     ``min_std`` (constant pixels, for example) are divided by ``min_std`` rather than blown up;
     normalised values are clipped to ``[-clip, clip]`` (no clipping when ``clip`` is None). The
-    defaults are the rule of every normaliser (`piars.moments.NORMALIZER_MIN_STD`).
+    floor is the one rule of every normaliser, `piars.moments.floored_std` (``min_std`` None:
+    the legacy rule), shared with the ARS engine's numpy normaliser
+    (`piars.runtime.normalizer`, which says why it is a class of its own).
     Before the first update the normaliser is the identity (mean 0, variance 1).
     """
+
+    __jit_unused_properties__ = ["keys"]  # its buffers go into an exported policy, not its code
 
     def __init__(
         self,
         shapes: Mapping[str, Sequence[int]],
         clip: float | None = NORMALIZER_CLIP,
-        min_std: float = NORMALIZER_MIN_STD,
+        min_std: float | None = NORMALIZER_MIN_STD,
     ) -> None:
         super().__init__()
         if clip is not None and not clip > 0:
             raise ConfigError(f"policy.clip_observations: must be > 0 or null, got {clip}")
-        if not min_std > 0:
+        if min_std is not None and not min_std > 0:
             raise ConfigError(f"policy.min_std: must be > 0, got {min_std}")
         self.clip = clip
         self.min_std = min_std
@@ -105,16 +120,11 @@ class ObservationNormalizer(nn.Module):
         return tuple(self.shapes)
 
     def std(self, key: str) -> torch.Tensor:
-        return self.stats[key].var.sqrt().clamp_min(self.min_std)
+        """The std this key is divided by: the one rule, `piars.moments.floored_std`."""
+        return torch.from_numpy(floored_std(self.stats[key].var.sqrt().numpy(), self.min_std))
 
     def normalize(self, key: str, value: torch.Tensor) -> torch.Tensor:
-        stats = self.stats[key]
-        mean = stats.mean.to(value.dtype)
-        std = self.std(key).to(value.dtype)
-        out = (value - mean) / std
-        if self.clip is not None:
-            out = out.clamp(-self.clip, self.clip)
-        return out
+        return normalize_observation(value, self.stats[key].mean, self.std(key), self.clip)
 
     @torch.no_grad()
     def update(self, batch: ObservationBatch) -> None:
@@ -201,6 +211,8 @@ class Encoder(nn.Module):
     stacking; it may be empty. ``goal_dim`` > 0 adds the ``goal`` key next to proprio.
     """
 
+    __jit_unused_properties__ = ["future_dim"]  # TorchScript compiles `encode_prepared` only
+
     def __init__(
         self,
         camera_shapes: Mapping[str, Sequence[int]],
@@ -252,25 +264,32 @@ class Encoder(nn.Module):
             out[key] = self.normalizer.normalize(key, value) if self.normalize else value
         return out
 
-    def vision_features(self, prepared: Mapping[str, torch.Tensor]) -> torch.Tensor:
+    def vision_features(self, prepared: dict[str, torch.Tensor]) -> torch.Tensor:
         """phi_v: the concatenated camera features z^v_t, (B, 64 * cameras); (B, 0) if none."""
-        batch = prepared[PROPRIO_KEY].shape[0]
-        if not self.camera_keys:
-            return prepared[PROPRIO_KEY].new_zeros((batch, 0))
-        return torch.cat([self.cnns[key](prepared[key]) for key in self.camera_keys], dim=-1)
+        features: list[torch.Tensor] = []
+        for key, cnn in self.cnns.items():  # camera_keys order; TorchScript unrolls the loop
+            features.append(cnn(prepared[key]))
+        if len(features) == 0:
+            return prepared["proprio"].new_zeros((prepared["proprio"].shape[0], 0))
+        return torch.cat(features, dim=-1)
 
-    def project(self, prepared: Mapping[str, torch.Tensor], z_v: torch.Tensor) -> torch.Tensor:
-        parts = [z_v, prepared[PROPRIO_KEY]]
-        if self.goal_dim:
-            parts.append(prepared[GOAL_KEY])
+    def project(self, prepared: dict[str, torch.Tensor], z_v: torch.Tensor) -> torch.Tensor:
+        # the keys PROPRIO_KEY and GOAL_KEY as literals: TorchScript reads no module globals
+        parts = [z_v, prepared["proprio"]]
+        if self.goal_dim > 0:
+            parts.append(prepared["goal"])
         return torch.tanh(self.projection(torch.cat(parts, dim=-1)))
+
+    def encode_prepared(self, prepared: dict[str, torch.Tensor]) -> torch.Tensor:
+        """z_t of prepared (normalised) tensors: the part of phi that TorchScript compiles."""
+        return self.project(prepared, self.vision_features(prepared))
 
     def encode(self, obs: ObservationBatch) -> tuple[torch.Tensor, torch.Tensor]:
         """(z_t, normalised proprio): the head takes both."""
         prepared = self.prepare(obs)
-        z = self.project(prepared, self.vision_features(prepared))
-        return z, prepared[PROPRIO_KEY]
+        return self.encode_prepared(prepared), prepared[PROPRIO_KEY]
 
+    @torch.jit.unused  # dict of numpy or tensors; an exported policy calls `encode_prepared`
     def forward(self, obs: ObservationBatch) -> torch.Tensor:
         return self.encode(obs)[0]
 
