@@ -48,6 +48,8 @@ from piars.envs.oracle import (  # noqa: E402
 from piars.envs.physics import ENGINES  # noqa: E402
 from piars.envs.physics.settings import PhysicsSettings  # noqa: E402
 from piars.envs.sensors.cameras import (  # noqa: E402
+    CAMERA_LAYOUTS,
+    FRONT_MOUNT_POSITION_BASE_M,
     DepthCamera,
     d435_front_config,
     default_cameras,
@@ -67,13 +69,18 @@ POLICIES = ("oracle", "sensor_oracle", "action0")
 
 def sensor_cameras(course: str, front_pitch_deg: float | None = None,
                    belly_mount_x_m: float | None = None,
-                   front_mount_m: tuple[float, float] | None = None) -> tuple[DepthCamera, ...]:
-    """The course id's cameras, or a trial layout: the front camera at another pitch (seeing
-    the legs when pitched past 60 deg) or mounted elsewhere (x, z in the base frame), the belly
+                   front_mount_m: tuple[float, float] | None = None,
+                   layout: str | None = None) -> tuple[DepthCamera, ...]:
+    """The course id's cameras (or the named ``layout``'s), or a trial variation of them: the
+    front camera at another pitch (on the chassis face it sees the legs when pitched past 60
+    deg) or mounted elsewhere (x, z in the base frame; it then renders the robot), the belly
     camera moved along x."""
-    front, belly = default_cameras(layout=registered_camera_layout(course))
+    front, belly = default_cameras(layout=layout or registered_camera_layout(course))
     if front_pitch_deg is not None:
-        front = DepthCamera(d435_front_config(pitch_down_rad=math.radians(front_pitch_deg)))
+        mount = front.config.mount_position_base_m
+        front = DepthCamera(d435_front_config(
+            pitch_down_rad=math.radians(front_pitch_deg), mount_position_base_m=mount,
+            sees_robot=None if tuple(mount) == FRONT_MOUNT_POSITION_BASE_M else True))
     if front_mount_m is not None:
         mount = front.config.mount_position_base_m
         front = DepthCamera(replace(front.config, sees_robot=True, mount_position_base_m=(
@@ -198,6 +205,9 @@ def main() -> None:
     parser.add_argument("--front-pitch-deg", type=float, default=None,
                         help="sensor_oracle only: try the front camera at this pitch instead of "
                              "the course id's layout")
+    parser.add_argument("--camera-layout", choices=sorted(CAMERA_LAYOUTS), default=None,
+                        help="sensor_oracle only: a named layout instead of the course id's "
+                             "(piars.envs.sensors.cameras.CAMERA_LAYOUTS)")
     parser.add_argument("--front-mount-m", type=float, nargs=2, default=None,
                         metavar=("X", "Z"),
                         help="sensor_oracle only: try the front camera mounted at this x and z "
@@ -225,7 +235,7 @@ def main() -> None:
             for name in args.policies:
                 t0 = time.perf_counter()
                 cameras = sensor_cameras(course, args.front_pitch_deg, args.belly_mount_x_m,
-                                         args.front_mount_m)
+                                         args.front_mount_m, args.camera_layout)
                 policy = make_policy(name, course, cameras, params, args.explain_losses)
                 result = run(COURSES[course], policy, seeds, engine, args.verbose,
                              args.friction_cone, args.time_step_s)

@@ -83,7 +83,7 @@ def test_front_camera_axis_depth_rows_and_columns(worlds):
 def test_yawing_the_base_turns_the_view(worlds):
     camera = DepthCamera(replace(d435_front_config(), noise=NO_NOISE))
     plane = camera.render_depth_m(worlds(), [0, 0, 0.45], LEVEL)
-    world = worlds(([0.55, 0.0, 0.1], [0.1, 0.2, 0.1]))  # in view 0.23-0.76 m ahead
+    world = worlds(([0.55, 0.0, 0.1], [0.1, 0.2, 0.1]))  # in view of the face-mounted camera
     facing = camera.render_depth_m(world, [0, 0, 0.45], LEVEL)
     away = camera.render_depth_m(world, [0, 0, 0.45], YAWED_AROUND)
     assert (facing < plane - 0.1).sum() > 50
@@ -196,18 +196,23 @@ def test_each_course_version_fixes_its_camera_layout_and_nothing_else():
     old = gym.make("piars/UnevenSteppingStones-v0", randomize_dynamics=False).unwrapped
     new = gym.make("piars/UnevenSteppingStones-v1", randomize_dynamics=False).unwrapped
     try:
-        assert (old.camera_layout, new.camera_layout) == ("front45", "front70")
+        assert (old.camera_layout, new.camera_layout) == ("front45", "under60")
         assert registered_camera_layout("piars/UnevenSteppingStones-v0") == "front45"
         assert registered_camera_layout("piars/IndoorNavigation-v0") is None
         pitches = [math.degrees(env.cameras[0].config.pitch_down_rad) for env in (old, new)]
-        assert np.allclose(pitches, [45.0, 70.0])
+        assert np.allclose(pitches, [45.0, 60.0])
         assert new.cameras[0].config.sees_robot and not old.cameras[0].config.sees_robot
-        assert old.cameras[1].config == new.cameras[1].config  # the belly camera is the same
+        # -v1 moves the D435 under the chassis nose and the L515 5 cm back; the same images
+        assert old.cameras[0].config.mount_position_base_m == (0.29, 0.0, -0.03)
+        assert new.cameras[0].config.mount_position_base_m == (0.15, 0.0, -0.12)
+        assert new.cameras[1].config.mount_position_base_m == (-0.05, 0.0, -0.12)
+        assert old.cameras[1].config == replace(new.cameras[1].config,
+                                                mount_position_base_m=(0.0, 0.0, -0.12))
         assert old.observation_space == new.observation_space
         old.reset(seed=5)
         new.reset(seed=5)
         assert old.scene.layout == new.scene.layout  # the same course for the same seed
-        assert set(CAMERA_LAYOUTS) == {"front45", "front70"}
+        assert set(CAMERA_LAYOUTS) == {"front45", "front70", "under60"}
     finally:
         old.close()
         new.close()

@@ -32,7 +32,7 @@ _COURSE_TASKS: dict[str, tuple[str, float]] = {
     "QuincuncialPiles": ("make_quincuncial_piles", 25.0),
     "MovingPlatforms": ("make_moving_platforms", 40.0),
 }
-CAMERA_LAYOUT_OF_VERSION = {"v0": "front45", "v1": "front70"}
+CAMERA_LAYOUT_OF_VERSION = {"v0": "front45", "v1": "under60"}
 _ENVIRONMENTS: dict[str, tuple[str, float, dict]] = {
     "piars/FlatGround-v0": ("piars.envs.flat_ground:make_flat_ground", 20.0, {}),
     **{f"piars/{name}-{version}": (f"{_PAPER}:{factory}", time_limit_s,

@@ -270,7 +270,7 @@ class SensorLimitedOracle(SteppingStoneOracle):
         if not cameras:
             raise ConfigError("SensorLimitedOracle: the env has no cameras (made with "
                               "cameras=False): pass the cameras whose rays count, e.g. "
-                              "cameras=default_cameras(layout='front70')")
+                              "cameras=default_cameras(layout='under60')")
         robot = base_env.robot
         frames = []
         for camera in cameras:

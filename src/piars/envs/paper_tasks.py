@@ -17,7 +17,7 @@ The ``make_*`` factories build the registered environments: scene + task + the t
 (:func:`piars.envs.sensors.cameras.default_cameras`; 3-frame stacks on moving platforms, the front
 camera pitched up for navigation). ``camera_layout`` names the placement of the cameras on the
 locomotion tasks (`piars.envs.sensors.cameras.CAMERA_LAYOUTS`): each registered version of a task
-fixes one (``-v1``: "front70", ``-v0``: "front45"), and the env keeps its name in
+fixes one (``-v1``: "under60", ``-v0``: "front45"), and the env keeps its name in
 ``env.camera_layout``.
 """
 

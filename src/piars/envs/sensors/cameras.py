@@ -2,13 +2,13 @@
 
 Two cameras ride on the Laikago base:
 
-- ``depth_front``: an Intel D435 (87 x 58 deg field of view) on the front face of the chassis,
-  pitched down for the locomotion tasks by the env version's camera layout (:data:`CAMERA_LAYOUTS`:
-  70 deg on the -v1 ids, so that it sees the strip where the front feet land; 45 deg on the
-  -v0 ids, which sees the ground only from about 0.41 m ahead) and 8 deg for navigation (its
-  optical axis meets the floor about 3 m ahead of the camera);
-- ``depth_rear``: an Intel L515 (70 x 55 deg) under the belly, looking straight down at the feet,
-  its 70 deg (image width) along the robot's length.
+- ``depth_front``: an Intel D435 (87 x 58 deg field of view), placed for the locomotion tasks by
+  the env version's camera layout (:data:`CAMERA_LAYOUTS`: on the -v1 ids under the chassis
+  nose, pitched down 60 deg, so that it sees where the front feet land; on the -v0 ids on the
+  front face, pitched 45 deg, seeing the ground only from about 0.41 m ahead) and on the front
+  face pitched 8 deg for navigation (its optical axis meets the floor about 3 m ahead);
+- ``depth_rear``: an Intel L515 (70 x 55 deg) under the belly (5 cm behind the base centre on the
+  -v1 ids), looking straight down at the feet, its 70 deg (image width) along the robot's length.
 
 Each frame is a 64x48 planar depth image from the physics world (`PhysicsWorld.depth_image`:
 PyBullet's CPU renderer ``ER_TINY_RENDERER`` with its depth buffer linearised, or MuJoCo's
@@ -89,7 +89,8 @@ class DepthCameraConfig:
 
 
 # The mounts (base frame, metres). The chassis spans x in [-0.30, 0.28] and z in [-0.11, 0.08]:
-# the D435 sits just in front of its front face, the L515 just below its belly.
+# by default the D435 sits just in front of its front face, the L515 just below its belly; a
+# camera layout may move them (`CameraLayout`).
 FRONT_MOUNT_POSITION_BASE_M = (0.29, 0.0, -0.03)
 BELLY_MOUNT_POSITION_BASE_M = (0.0, 0.0, -0.12)
 FRONT_PITCH_NAVIGATION_RAD = math.radians(8.0)
@@ -102,8 +103,10 @@ class CameraLayout:
 
     name: str
     front_pitch_down_rad: float
-    front_sees_robot: bool  # a steep front camera sees the front legs
+    front_sees_robot: bool  # a steep or low front camera sees the front legs
     description: str
+    front_mount_base_m: tuple[float, float, float] = FRONT_MOUNT_POSITION_BASE_M
+    belly_mount_base_m: tuple[float, float, float] = BELLY_MOUNT_POSITION_BASE_M
 
 
 CAMERA_LAYOUTS: dict[str, CameraLayout] = {
@@ -112,10 +115,17 @@ CAMERA_LAYOUTS: dict[str, CameraLayout] = {
                      "the -v0 ids: the front camera sees the ground from 0.41 m ahead, the "
                      "belly camera to 0.23 m; the front feet land between, unseen"),
         CameraLayout("front70", math.radians(70.0), True,
-                     "the -v1 ids: the front camera sees the ground from 0.22 to 0.77 m ahead, "
-                     "the belly camera from -0.23 to 0.23 m: every foothold is in view"),
+                     "a trial, no id: the front camera on the chassis face pitched 70 deg sees "
+                     "0.22 to 0.77 m ahead, the belly camera -0.23 to 0.23 m; the feet land at "
+                     "both edges of the belly view"),
+        CameraLayout("under60", math.radians(60.0), True,
+                     "the -v1 ids: the front camera under the chassis nose, pitched 60 deg, "
+                     "sees 0.16 to 0.68 m ahead, the belly camera 5 cm back -0.28 to 0.18 m: "
+                     "both see every foothold whole",
+                     front_mount_base_m=(0.15, 0.0, -0.12),
+                     belly_mount_base_m=(-0.05, 0.0, -0.12)),
     )}
-DEFAULT_CAMERA_LAYOUT = "front70"
+DEFAULT_CAMERA_LAYOUT = "under60"
 FRONT_PITCH_LOCOMOTION_RAD = CAMERA_LAYOUTS[DEFAULT_CAMERA_LAYOUT].front_pitch_down_rad
 
 
@@ -130,27 +140,31 @@ def camera_layout(name: str) -> CameraLayout:
 
 def d435_front_config(pitch_down_rad: float = FRONT_PITCH_LOCOMOTION_RAD, far_m: float = 3.0,
                       frame_stack: int = 1, noise: DepthNoiseParams | None = None,
-                      sees_robot: bool | None = None) -> DepthCameraConfig:
+                      sees_robot: bool | None = None,
+                      mount_position_base_m: tuple[float, float, float] =
+                      FRONT_MOUNT_POSITION_BASE_M) -> DepthCameraConfig:
     """The front camera: D435 field of view 87 x 58 deg, minimum range 0.2 m. ``sees_robot``
-    None: whether a camera at this pitch can see the front legs (pitched past 60 deg)."""
+    None: whether a camera at this pitch on the chassis face can see the front legs (pitched
+    past 60 deg)."""
     if sees_robot is None:
         sees_robot = pitch_down_rad > math.radians(60.0)
     return DepthCameraConfig(
         name="depth_front", horizontal_fov_deg=87.0, vertical_fov_deg=58.0, near_m=0.2,
-        far_m=far_m, mount_position_base_m=FRONT_MOUNT_POSITION_BASE_M,
+        far_m=far_m, mount_position_base_m=tuple(mount_position_base_m),
         pitch_down_rad=pitch_down_rad, frame_stack=frame_stack,
         noise=DepthNoiseParams() if noise is None else noise, sees_robot=sees_robot)
 
 
-def l515_belly_config(frame_stack: int = 1, noise: DepthNoiseParams | None = None
-                      ) -> DepthCameraConfig:
+def l515_belly_config(frame_stack: int = 1, noise: DepthNoiseParams | None = None,
+                      mount_position_base_m: tuple[float, float, float] =
+                      BELLY_MOUNT_POSITION_BASE_M) -> DepthCameraConfig:
     """The belly camera: L515 field of view 70 x 55 deg, minimum range 0.25 m, looking down.
 
     The L515 is a lidar: its error grows much more slowly with depth than a stereo camera's.
     """
     return DepthCameraConfig(
         name="depth_rear", horizontal_fov_deg=70.0, vertical_fov_deg=55.0, near_m=0.25,
-        far_m=3.0, mount_position_base_m=BELLY_MOUNT_POSITION_BASE_M,
+        far_m=3.0, mount_position_base_m=tuple(mount_position_base_m),
         pitch_down_rad=math.pi / 2.0, roll_rad=-math.pi / 2.0, frame_stack=frame_stack,
         noise=(DepthNoiseParams(std_base_m=0.003, std_quadratic_per_m=0.001,
                                 edge_dropout_probability=0.1) if noise is None else noise))
@@ -251,9 +265,15 @@ def default_cameras(navigation: bool = False, frame_stack: int = 1,
     for navigation) and the L515 under the belly."""
     chosen = camera_layout(layout)
     if navigation:
+        # Navigation has its own placement, whatever the layout: the front camera looks ahead
+        # from the chassis face, the belly camera under the base centre.
         front = d435_front_config(pitch_down_rad=FRONT_PITCH_NAVIGATION_RAD, far_m=6.0,
                                   frame_stack=frame_stack, sees_robot=False)
+        belly = l515_belly_config(frame_stack=frame_stack)
     else:
         front = d435_front_config(pitch_down_rad=chosen.front_pitch_down_rad,
-                                  frame_stack=frame_stack, sees_robot=chosen.front_sees_robot)
-    return DepthCamera(front), DepthCamera(l515_belly_config(frame_stack=frame_stack))
+                                  frame_stack=frame_stack, sees_robot=chosen.front_sees_robot,
+                                  mount_position_base_m=chosen.front_mount_base_m)
+        belly = l515_belly_config(frame_stack=frame_stack,
+                                  mount_position_base_m=chosen.belly_mount_base_m)
+    return DepthCamera(front), DepthCamera(belly)
