@@ -20,7 +20,7 @@ layout's rays itself, without the sensor noise and pipeline that no policy here 
 `--friction-cone pyramid|cone` overrides each engine's default (`PhysicsSettings.friction_cone`:
 MuJoCo's elliptic cone, Bullet's pyramid). Goals: the oracle crosses uneven stepping stones in
 at least 90 % of 50 courses on MuJoCo; so does the sensor-limited oracle on the -v1 cameras, on
-both engines.
+both engines, and on the four-stone course it comes within 10 points of the full oracle.
 """
 
 from __future__ import annotations
