@@ -44,7 +44,9 @@ limit_threads()
 import numpy as np  # noqa: E402
 
 from piars.config import read_yaml  # noqa: E402
-from piars.envs.oracle import SteppingStoneOracle  # noqa: E402
+from piars.envs import registered_camera_layout  # noqa: E402
+from piars.envs.oracle import SensorLimitedOracle, SteppingStoneOracle  # noqa: E402
+from piars.envs.sensors.cameras import default_cameras  # noqa: E402
 from piars.experiment.campaign import (  # noqa: E402
     RunSettings,
     core_hours,
@@ -52,6 +54,7 @@ from piars.experiment.campaign import (  # noqa: E402
     markdown_report,
     run_one,
     status_lines,
+    task_env_id,
 )
 from piars.experiment.evaluate import episode_seeds, evaluate_run  # noqa: E402
 from piars.experiment.logger import read_metrics  # noqa: E402
@@ -65,6 +68,7 @@ MAX_EPISODES_BETWEEN_EVALUATIONS = 250
 # The scripted oracle plans footholds on stone courses only (on quincuncial piles it falls
 # within 2 s, as action 0 does).
 ORACLE_COURSES = ("UnevenSteppingStones", "EasySteppingStones", "FourStoneCourse")
+REFERENCE_POLICIES = ("oracle", "sensor_oracle", "action0")
 
 
 def evaluation_seeds(eval_seed: int, episodes: int) -> list[int]:
@@ -87,22 +91,24 @@ def check_disjoint(args: argparse.Namespace, training_episodes: int) -> None:
                              "training courses; pick another --eval-seed or --final-seed")
 
 
-def horizon_steps(task: str) -> int:
+def horizon_steps(env_id: str) -> int:
     """The task's full time limit in policy steps (its registered max_episode_steps)."""
-    env = make_env(f"piars/{task}-v0", {"cameras": False}, None)
+    env = make_env(env_id, {"cameras": False}, None)
     try:
         return int(env.spec.max_episode_steps)
     finally:
         env.close()
 
 
-def run_policy(task: str, policy: str, seeds: list[int], engine: str) -> dict:
-    """The scripted oracle or action 0 on `seeds` at the full time limit, cameras off."""
-    env = make_env(f"piars/{task}-v0", {"engine": engine, "cameras": False}, None)
-    oracle = SteppingStoneOracle()
+def run_policy(env_id: str, policy: str, seeds: list[int], engine: str) -> dict:
+    """The scripted oracle, the sensor-limited oracle (through the id's cameras) or action 0
+    on `seeds` at the full time limit; the env's own cameras off."""
+    env = make_env(env_id, {"engine": engine, "cameras": False}, None)
+    oracle = (SensorLimitedOracle(cameras=default_cameras(layout=registered_camera_layout(env_id)))
+              if policy == "sensor_oracle" else SteppingStoneOracle())
 
     def act(obs: object) -> np.ndarray:
-        return oracle.act(env) if policy == "oracle" else np.zeros(env.action_space.shape)
+        return oracle.act(env) if policy != "action0" else np.zeros(env.action_space.shape)
 
     try:
         episodes = [run_episode(env, act, seed) for seed in seeds]
@@ -122,9 +128,10 @@ def references(args: argparse.Namespace, root: Path) -> dict:
     out = {}
     courses = {"training_time": evaluation_seeds(args.eval_seed, args.eval_episodes),
                "final": episode_seeds(args.final_seed, args.final_episodes)}
-    policies = ("oracle", "action0") if args.task in ORACLE_COURSES else ("action0",)
+    policies = (REFERENCE_POLICIES if args.task in ORACLE_COURSES else ("action0",))
+    env_id = task_env_id(args.task, args.env_version)
     for policy in policies:
-        out[policy] = {name: run_policy(args.task, policy, seeds, args.engine)
+        out[policy] = {name: run_policy(env_id, policy, seeds, args.engine)
                        for name, seeds in courses.items()}
         print(f"{args.task} {policy}: {out[policy]}", flush=True)
     path.write_text(json.dumps(out, indent=1) + "\n")
@@ -167,6 +174,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--final-episodes", type=int, default=50)
     p.add_argument("--final-seed", type=int, default=2000)
     p.add_argument("--engine", default="mujoco")
+    p.add_argument("--env-version", default=None, metavar="vN",
+                   help="the task's version (its camera layout): default the newest, v1; the "
+                        "first campaign ran on v0")
     p.add_argument("--lanes", type=int, default=os.cpu_count() or 1)
     p.add_argument("--root", type=Path, default=Path("runs/campaign"))
     p.add_argument("--figures", type=Path, default=Path("docs/figures"))
@@ -192,13 +202,13 @@ def main(argv: list[str] | None = None) -> int:
     args.root.mkdir(parents=True, exist_ok=True)
     check_disjoint(args, args.episodes)
 
-    horizon = horizon_steps(args.task)
+    horizon = horizon_steps(task_env_id(args.task, args.env_version))
     control_dt_s = 0.05  # the tasks' policy step
     every = max(1, MAX_EPISODES_BETWEEN_EVALUATIONS // (2 * args.directions))
     settings = RunSettings(
         directions=args.directions, top=args.top, episodes=args.episodes, eval_every=every,
         eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, step_size=args.step_size,
-        noise_std=args.noise_std,
+        noise_std=args.noise_std, env_version=args.env_version,
         extra_overrides=(f"eval.max_episode_steps={horizon}", f"env.kwargs.engine={args.engine}"))
     jobs = [(args.task, algo, seed) for seed in args.seeds for algo in args.algos]
     start = time.perf_counter()
@@ -219,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     # one panel per metric, each with the oracle's and action 0's figure on the same courses
     metrics = {"distance": "distance_mean_m", "success": "success_rate", "return": "return_mean"}
     lines = [f"{metric}:{name}={refs[name]['training_time'][key]:.3f}"
-             for metric, key in metrics.items() for name in ("oracle", "action0") if name in refs]
+             for metric, key in metrics.items() for name in REFERENCE_POLICIES if name in refs]
     subprocess.run([sys.executable, "-m", "piars.cli", "plot", *map(str, run_dirs),
                     "--out", str(out), "--metric", *metrics, "--title",
                     f"{args.task}: {len(args.seeds)} seeds, {args.directions} directions, "
@@ -266,8 +276,8 @@ def main(argv: list[str] | None = None) -> int:
         "eval_seed": args.eval_seed, "eval_episodes": args.eval_episodes,
         "eval_every_iterations": every, "final_seed": args.final_seed,
         "final_episodes": args.final_episodes, "time_limit_s": time_limit_s,
-        "engine": args.engine, "command": " ".join(["python", "benchmarks/campaign.py",
-                                                    *(argv or sys.argv[1:])])}
+        "engine": args.engine, "env_id": task_env_id(args.task, args.env_version),
+        "command": " ".join(["python", "benchmarks/campaign.py", *(argv or sys.argv[1:])])}
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(data, indent=1) + "\n")
     print(f"wrote {args.json} and {out}")

@@ -52,8 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     data = json.loads(args.json.read_text())
     best = best_run(data, args.task)
     settings = data["settings"][args.task]
-    name = pretrained_name(f"piars/{args.task}-v0")
-    info = {"task": f"piars/{args.task}-v0", "seed": best["seed"],
+    env_id = settings.get("env_id", f"piars/{args.task}-v0")  # (the first campaign's: v0)
+    name = pretrained_name(env_id)
+    info = {"task": env_id, "seed": best["seed"],
             "training_episodes": best["episodes"],
             "final_courses": {"seed": settings["final_seed"],
                               "episodes": settings["final_episodes"],
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
             "final_success_rate": best["final_success_rate"],
             "results": str(args.json)}
     description = (f"PI-ARS seed {best['seed']} of the campaign in {args.json}: "
-                   f"{best['episodes']} training episodes on piars/{args.task}-v0, "
+                   f"{best['episodes']} training episodes on {env_id}, "
                    f"{best['directions']} directions, top {best['top']}, step size "
                    f"{best['step_size']}, noise {best['noise_std']}; on the "
                    f"{settings['final_episodes']} final courses {best['final_distance_m']:.2f} m, "

@@ -155,6 +155,8 @@ def test_a_packaged_policy_acts_and_evaluates_like_its_run(trained_run, tmp_path
 def test_shipped_policy_names_follow_the_task_ids():
     assert pretrained_name("piars/UnevenSteppingStones-v0") == "uneven_stepping_stones"
     assert pretrained_name("piars/QuincuncialPiles-v0") == "quincuncial_piles"
+    # a later camera layout's policy never takes the name of the first one's
+    assert pretrained_name("piars/UnevenSteppingStones-v1") == "uneven_stepping_stones_v1"
 
 
 def test_eval_shows_a_progress_bar_on_stderr(trained_run, capsys):

@@ -174,11 +174,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if rc == 0 and cfg.env.id.startswith("piars/"):
         video = render_run(run_dir, run_dir / "final_policy.mp4", seconds=DEMO_VIDEO_S)
         print(f"video of the final policy: {video}")
-        name = pretrained_name(cfg.env.id)
-        if name in available():
+        # the policy shipped for this id, or else for the task's first camera layout (filmed
+        # on its own layout)
+        names = [n for n in dict.fromkeys([pretrained_name(cfg.env.id), pretrained_name(
+            cfg.env.id.rsplit("-v", 1)[0] + "-v0")]) if n in available()]
+        if names:
+            name = names[0]
             video = render_run(pretrained_run_dir(name), run_dir / "shipped_policy.mp4",
                                seconds=SHIPPED_VIDEO_S)
-            print(f"video of the policy shipped for {cfg.env.id} (--pretrained {name}): {video}")
+            print(f"video of the policy shipped for the task (--pretrained {name}, on its own "
+                  f"cameras): {video}")
         else:
             print(f"no policy is shipped for {cfg.env.id} (shipped: "
                   f"{', '.join(available()) or 'none'})")

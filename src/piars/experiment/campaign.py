@@ -28,8 +28,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
+import piars.envs  # noqa: F401  (registers the task ids task_env_id looks up)
 from piars.config import load_config, read_yaml, to_dict
 from piars.errors import ConfigError
 from piars.experiment.checkpoint import list_checkpoints
@@ -53,6 +55,23 @@ class RunSettings:
     step_size: float | None = None  # None: the presets'
     noise_std: float | None = None
     extra_overrides: tuple[str, ...] = ()
+    env_version: str | None = None  # "v0", "v1"; None: the task's newest registered version
+
+
+def task_env_id(task: str, version: str | None = None) -> str:
+    """piars/<task>-<version>; without a version the newest one registered (the camera layout
+    is part of the version: -v0 the first campaign's, -v1 the current one)."""
+    versions = sorted((int(k.rsplit("-v", 1)[1]), k) for k in gym.registry
+                      if k.startswith(f"piars/{task}-v"))
+    if not versions:
+        raise SystemExit(f"piars/{task}: no such task")
+    if version is None:
+        return versions[-1][1]
+    env_id = f"piars/{task}-{version}"
+    if env_id not in gym.registry:
+        raise SystemExit(f"{env_id} is not registered (allowed versions: "
+                         f"{', '.join(f'v{v}' for v, _ in versions)})")
+    return env_id
 
 
 def _flat(data: Mapping[str, Any], prefix: str = "") -> dict[str, object]:
@@ -77,7 +96,7 @@ def config_differences(found: Mapping[str, Any], expected: Mapping[str, Any]) ->
 
 def run_overrides(task: str, seed: int, settings: RunSettings) -> list[str]:
     """The config overrides of one run on top of its algorithm's quick preset."""
-    overrides = [f"seed={seed}", f"env.id=piars/{task}-v0",
+    overrides = [f"seed={seed}", f"env.id={task_env_id(task, settings.env_version)}",
                  f"ars.num_directions={settings.directions}",
                  f"ars.top_directions={settings.top}",
                  f"eval.every={settings.eval_every}", f"eval.episodes={settings.eval_episodes}",

@@ -31,9 +31,13 @@ KEPT_STATE = ("policy", "normalizer")
 
 def pretrained_name(env_id: str) -> str:
     """The name a policy for `env_id` ships under: piars/UnevenSteppingStones-v0 ->
-    uneven_stepping_stones."""
-    stem = env_id.split("/")[-1].rsplit("-v", 1)[0]
-    return "".join(f"_{c.lower()}" if c.isupper() else c for c in stem).lstrip("_")
+    uneven_stepping_stones, and a later version keeps its number (-v1 ->
+    uneven_stepping_stones_v1), so that policies of two camera layouts never share a name."""
+    stem, _, version = env_id.split("/")[-1].rpartition("-v")
+    if not stem:
+        stem, version = version, "0"
+    name = "".join(f"_{c.lower()}" if c.isupper() else c for c in stem).lstrip("_")
+    return name if version == "0" else f"{name}_v{version}"
 
 
 def available(root: Path | None = None) -> list[str]:
