@@ -174,6 +174,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--final-episodes", type=int, default=50)
     p.add_argument("--final-seed", type=int, default=2000)
     p.add_argument("--engine", default="mujoco")
+    p.add_argument("--set", dest="extra_overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="a config override for every run (e.g. "
+                   "pi.steps_per_iteration=20); repeatable")
     p.add_argument("--env-version", default=None, metavar="vN",
                    help="the task's version (its camera layout): default the newest, v1; the "
                         "first campaign ran on v0")
@@ -209,7 +212,8 @@ def main(argv: list[str] | None = None) -> int:
         directions=args.directions, top=args.top, episodes=args.episodes, eval_every=every,
         eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, step_size=args.step_size,
         noise_std=args.noise_std, env_version=args.env_version,
-        extra_overrides=(f"eval.max_episode_steps={horizon}", f"env.kwargs.engine={args.engine}"))
+        extra_overrides=(f"eval.max_episode_steps={horizon}", f"env.kwargs.engine={args.engine}",
+                         *args.extra_overrides))
     jobs = [(args.task, algo, seed) for seed in args.seeds for algo in args.algos]
     start = time.perf_counter()
     with ThreadPoolExecutor(max_workers=args.lanes) as pool:
