@@ -177,6 +177,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", dest="extra_overrides", action="append", default=[],
                    metavar="KEY=VALUE", help="a config override for every run (e.g. "
                    "pi.steps_per_iteration=20); repeatable")
+    p.add_argument("--set-for", dest="algo_overrides", nargs=2, action="append", default=[],
+                   metavar=("ALGO", "KEY=VALUE"), help="a config override for one algorithm's "
+                   "runs (e.g. piars pi.steps_per_iteration=20); repeatable")
     p.add_argument("--env-version", default=None, metavar="vN",
                    help="the task's version (its camera layout): default the newest, v1; the "
                         "first campaign ran on v0")
@@ -212,6 +215,7 @@ def main(argv: list[str] | None = None) -> int:
         directions=args.directions, top=args.top, episodes=args.episodes, eval_every=every,
         eval_episodes=args.eval_episodes, eval_seed=args.eval_seed, step_size=args.step_size,
         noise_std=args.noise_std, env_version=args.env_version,
+        algo_overrides=tuple((algo, kv) for algo, kv in args.algo_overrides),
         extra_overrides=(f"eval.max_episode_steps={horizon}", f"env.kwargs.engine={args.engine}",
                          *args.extra_overrides))
     jobs = [(args.task, algo, seed) for seed in args.seeds for algo in args.algos]

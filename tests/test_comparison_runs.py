@@ -62,3 +62,19 @@ def test_campaign_report_tables_every_run_the_references_and_the_paired_differen
     assert rows[4] == "| oracle | | | 9.600 | 1.00 | | |"
     assert ("PI-ARS minus ARS over seeds [0, 1]: distance +0.300 +- 0.200 m (s.e.; per seed "
             "+0.500, +0.100), success rate +0.050 +- 0.050.") in lines
+
+
+def test_runs_are_on_the_tasks_newest_version_and_take_their_algorithms_overrides():
+    from piars.experiment.campaign import RunSettings, run_overrides, task_env_id
+
+    assert task_env_id("UnevenSteppingStones") == "piars/UnevenSteppingStones-v1"
+    assert task_env_id("IndoorNavigation") == "piars/IndoorNavigation-v0"
+    settings = RunSettings(directions=16, top=8, episodes=10, eval_every=7, eval_episodes=10,
+                           env_version="v0",
+                           algo_overrides=(("piars", "pi.steps_per_iteration=20"),))
+    piars = run_overrides("UnevenSteppingStones", 0, settings, "piars")
+    ars = run_overrides("UnevenSteppingStones", 0, settings, "ars_e2e")
+    assert "env.id=piars/UnevenSteppingStones-v0" in piars
+    assert "pi.steps_per_iteration=20" in piars and "pi.steps_per_iteration=20" not in ars
+    load_config("piars_quick", overrides=piars)  # each a valid config of its own algorithm
+    load_config("ars_e2e_quick", overrides=ars)

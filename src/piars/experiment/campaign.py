@@ -56,6 +56,8 @@ class RunSettings:
     noise_std: float | None = None
     extra_overrides: tuple[str, ...] = ()
     env_version: str | None = None  # "v0", "v1"; None: the task's newest registered version
+    # (algorithm, override) pairs: settings only one algorithm reads (pi.* for piars)
+    algo_overrides: tuple[tuple[str, str], ...] = ()
 
 
 def task_env_id(task: str, version: str | None = None) -> str:
@@ -94,8 +96,9 @@ def config_differences(found: Mapping[str, Any], expected: Mapping[str, Any]) ->
             and not key.startswith(RESUMABLE_PREFIXES)]
 
 
-def run_overrides(task: str, seed: int, settings: RunSettings) -> list[str]:
-    """The config overrides of one run on top of its algorithm's quick preset."""
+def run_overrides(task: str, seed: int, settings: RunSettings, algo: str | None = None
+                  ) -> list[str]:
+    """The config overrides of one run (of `algo`) on top of its algorithm's quick preset."""
     overrides = [f"seed={seed}", f"env.id={task_env_id(task, settings.env_version)}",
                  f"ars.num_directions={settings.directions}",
                  f"ars.top_directions={settings.top}",
@@ -104,6 +107,7 @@ def run_overrides(task: str, seed: int, settings: RunSettings) -> list[str]:
     if settings.eval_seed is not None:
         overrides.append(f"eval.seed={settings.eval_seed}")
     overrides += list(settings.extra_overrides)
+    overrides += [override for name, override in settings.algo_overrides if name == algo]
     if settings.step_size is not None:
         overrides.append(f"ars.step_size={settings.step_size}")
     if settings.noise_std is not None:
@@ -120,7 +124,7 @@ def run_one(root: Path, task: str, algo: str, seed: int, settings: RunSettings) 
     one `piars train` process on the serial backend (one core), logging to ``ROOT/RUN.log``.
     """
     run_dir = root / f"{task}-{PRESETS[algo]}-s{seed}"
-    overrides = run_overrides(task, seed, settings)
+    overrides = run_overrides(task, seed, settings, algo)
     budget = f"train.max_episodes={settings.episodes}"
     done = run_dir / "done"
     resumable = (run_dir / "config.yaml").is_file() and bool(
