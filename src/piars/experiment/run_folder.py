@@ -28,16 +28,18 @@ from piars.runtime.rollout import make_env
 
 # Algorithms whose policy is the paper's network searched by ARS (normaliser outside it).
 VISUAL_SEARCH_ALGOS = ("piars", "ars_e2e")
-# The algorithms that can start from another run's network (`initial_network`), and the runs
-# whose checkpoints hold one.
+# The algorithms whose checkpoints hold a searched network, the ones that can also start from
+# another such run's network (`initial_network`).
 INIT_FROM_ALGOS = ("ars", "ars_e2e", "piars")
-INIT_FROM_SOURCES = ("ars", "ars_e2e", "piars")
 
 
 def initial_network(run_dir: Path | str, algo: str) -> dict[str, Any]:
     """What ``init_from=RUN_DIR`` starts a run of `algo` from: the network (``policy``) and the
     ARS observation normaliser (``normalizer``, None without one) of RUN_DIR's newest
     checkpoint. One-line errors name init_from."""
+    if algo not in INIT_FROM_ALGOS:
+        raise ConfigError(f"init_from is not supported by algo={algo} "
+                          f"(allowed: {', '.join(INIT_FROM_ALGOS)})")
     try:
         source = read_run_config(run_dir)
         found = list_checkpoints(Path(run_dir) / "checkpoints")
@@ -49,10 +51,7 @@ def initial_network(run_dir: Path | str, algo: str) -> dict[str, Any]:
         raise ConfigError(f"init_from={str(run_dir)!r}: {exc}") from None
     if "policy" not in state:
         raise ConfigError(f"init_from={str(run_dir)!r}: algo={source.algo} keeps no network "
-                          f"to start from (allowed: a run of {', '.join(INIT_FROM_SOURCES)})")
-    if algo not in INIT_FROM_ALGOS:
-        raise ConfigError(f"init_from is not supported by algo={algo} "
-                          f"(allowed: {', '.join(INIT_FROM_ALGOS)})")
+                          f"to start from (allowed: a run of {', '.join(INIT_FROM_ALGOS)})")
     normalizer = state.get("normalizer") if uses_normalization(source.ars.variant) else None
     return {"policy": state["policy"], "normalizer": normalizer, "algo": source.algo,
             "env_id": source.env.id, "checkpoint": str(checkpoint), "iteration": iteration}
