@@ -105,9 +105,7 @@ class ExplainedSensorOracle(SensorLimitedOracle):
         self._env = None
 
     def act(self, env) -> np.ndarray:
-        if self._env is not env or env.unwrapped.controller.gait.time_s == 0.0:
-            self.footholds.clear()  # a new episode
-        self._env = env
+        self._env = env  # (_choose_group reads the scene and the robot through it)
         return super().act(env)
 
     def _choose_group(self, terrain, rot, base_xy, group, wanted):
@@ -158,6 +156,8 @@ def run(make, policy, seeds: list[int], engine: str, verbose: bool = False,
     cpu0 = time.process_time()
     for seed in seeds:
         env.reset(seed=seed)
+        if explainer is not None:
+            explainer.footholds.clear()
         while True:
             action = policy(env)
             _, _, terminated, truncated, info = env.step(action)
