@@ -40,6 +40,8 @@ ALGORITHMS: dict[str, AlgorithmEntry] = {
                           ("ars", "backend")),
     "pisac": AlgorithmEntry("piars.algos.sac_algorithm:make_pisac",
                             {"sac": _SAC, "replay": _REPLAY, "pi": _PI}, ("ars", "backend")),
+    "dagger": AlgorithmEntry("piars.algos.dagger:make_dagger",
+                             {"dagger": "piars.algos.dagger:DAggerConfig"}, ("ars",)),
 }
 
 

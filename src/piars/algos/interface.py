@@ -81,7 +81,7 @@ class Algorithm(Protocol):
     def start_from(self, network: dict[str, Any]) -> None:
         """Take another run's network as the initial one (``init_from``): ``network`` holds
         its ``policy`` state and, where it had one, its observation ``normalizer``. Only the
-        algorithms that search a network (ars, ars_e2e, piars) define it."""
+        algorithms that keep such a network (ars, ars_e2e, piars, dagger) define it."""
         ...
 
     def close(self) -> None: ...

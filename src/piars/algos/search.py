@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -48,6 +48,19 @@ from piars.runtime.rollout import Broadcast, RolloutResult, RolloutSpec, WorkerS
 
 # Broadcast keys are unique within the learner process, even across searches sharing a backend.
 _BROADCAST_KEYS = itertools.count(1)
+
+
+def check_same_network(ours: Mapping[str, np.ndarray], theirs: Mapping[str, np.ndarray]
+                       ) -> None:
+    """``init_from``: refuse another run's network (`policy_state`) unless every entry has
+    this run's name and shape; the one line names the first that differs."""
+    for name in sorted(set(ours) | set(theirs)):
+        have = np.shape(theirs[name]) if name in theirs else "missing"
+        want = np.shape(ours[name]) if name in ours else "missing"
+        if have != want:
+            raise ConfigError(f"init_from: the network differs from this run's at {name!r} "
+                              f"({have} there, {want} here; allowed: a run of the same "
+                              "policy.name, policy.kwargs and observation)")
 
 
 class ParameterSearch:
@@ -172,15 +185,8 @@ class ParameterSearch:
     def start_from(self, network: dict[str, Any]) -> None:
         """Another run's network (its `policy_state`) and normaliser as the starting point:
         theta is read back from the loaded network; the optimiser starts afresh."""
-        ours = policy_state(self.policy)
         theirs = network["policy"]
-        for name in sorted(set(ours) | set(theirs)):
-            have = np.shape(theirs[name]) if name in theirs else "missing"
-            want = ours[name].shape if name in ours else "missing"
-            if have != want:
-                raise ConfigError(f"init_from: the network differs from this run's at {name!r} "
-                                  f"({have} there, {want} here; allowed: a run of the same "
-                                  "policy.name, policy.kwargs and observation)")
+        check_same_network(policy_state(self.policy), theirs)
         load_policy_state(self.policy, theirs)
         self.set_theta(self.flat.get())
         if self.normalize and network.get("normalizer") is not None:

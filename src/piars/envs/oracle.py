@@ -82,6 +82,9 @@ class SteppingStoneOracle:
         self._x_offsets = np.arange(ACTION_LOW[0], ACTION_HIGH[0] + 1e-9, p.search_step_m)
         m = p.safety_margin_m
         self._profile_layout = None
+        # the legs that lift off during the policy step of the latest `act` (they read its
+        # foothold and swing height; the others do not)
+        self.lifting_legs = np.zeros(4, dtype=bool)
         self._profile_x = np.zeros(0)
         self._profile_safe = np.zeros(0, dtype=bool)
         self._probes = np.array([[0, 0], [m, 0], [-m, 0], [0, m], [0, -m], [m, m], [m, -m],
@@ -142,6 +145,9 @@ class SteppingStoneOracle:
         # Only legs lifting off during the coming policy step take this command; the legs of a
         # trot pair lift together and are chosen jointly (see _choose_group).
         soon = np.flatnonzero(t_lift <= base_env.config.policy_dt_s + 1e-3)
+        # which legs take this step's command (what a student learning from it weighs most)
+        self.lifting_legs = np.zeros(4, dtype=bool)
+        self.lifting_legs[soon] = True
         for group in _groups(soon, t_lift):
             base_at_landing = position + predicted_world * (t_lift[group[0]] + t_swing)
             offsets_x, surfaces = self._choose_group(terrain, rot, base_at_landing, group,

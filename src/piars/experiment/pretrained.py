@@ -96,7 +96,7 @@ def package_policy(run_dir: Path | str, name: str, root: Path | None = None,
     state = payload["state"]["algorithm"]
     if "policy" not in state:
         raise CheckpointError(f"checkpoint {str(path)!r}: algo={payload['algo']} keeps no "
-                              "searched policy (allowed: ars, ars_e2e, piars)")
+                              "searched policy (allowed: ars, ars_e2e, piars, dagger)")
     dest = root / name
     if dest.exists():
         shutil.rmtree(dest)

@@ -26,11 +26,19 @@ from piars.runtime.normalizer import NormalizerSnapshot, ObservationNormalizer
 from piars.runtime.policies import actor_for, load_policy_state, make_policy
 from piars.runtime.rollout import make_env
 
-# Algorithms whose policy is the paper's network searched by ARS (normaliser outside it).
-VISUAL_SEARCH_ALGOS = ("piars", "ars_e2e")
-# The algorithms whose checkpoints hold a searched network, the ones that can also start from
+# Algorithms whose policy is the paper's network with the engine's normaliser outside it
+# (searched by ARS, or trained by DAgger).
+VISUAL_SEARCH_ALGOS = ("piars", "ars_e2e", "dagger")
+# The algorithms whose checkpoints hold such a network, the ones that can also start from
 # another such run's network (`initial_network`).
-INIT_FROM_ALGOS = ("ars", "ars_e2e", "piars")
+INIT_FROM_ALGOS = ("ars", "ars_e2e", "piars", "dagger")
+# Algorithms that always normalise with the engine's normaliser (they have no ars section).
+ENGINE_NORMALIZED_ALGOS = ("dagger",)
+
+
+def engine_normalizes(cfg: Config) -> bool:
+    """Whether a run's rollouts fed the network through the engine's observation normaliser."""
+    return cfg.algo in ENGINE_NORMALIZED_ALGOS or uses_normalization(cfg.ars.variant)
 
 
 def initial_network(run_dir: Path | str, algo: str) -> dict[str, Any]:
@@ -52,7 +60,7 @@ def initial_network(run_dir: Path | str, algo: str) -> dict[str, Any]:
     if "policy" not in state:
         raise ConfigError(f"init_from={str(run_dir)!r}: algo={source.algo} keeps no network "
                           f"to start from (allowed: a run of {', '.join(INIT_FROM_ALGOS)})")
-    normalizer = state.get("normalizer") if uses_normalization(source.ars.variant) else None
+    normalizer = state.get("normalizer") if engine_normalizes(source) else None
     return {"policy": state["policy"], "normalizer": normalizer, "algo": source.algo,
             "env_id": source.env.id, "checkpoint": str(checkpoint), "iteration": iteration}
 
@@ -127,7 +135,7 @@ def load_trained_policy(run_dir: Path | str, checkpoint: Path | str | None = Non
     state = payload["state"]["algorithm"]
     if "policy" not in state:
         raise CheckpointError(f"checkpoint {str(checkpoint)!r}: algo={cfg.algo} keeps no "
-                              "searched policy (allowed: ars, ars_e2e, piars)")
+                              f"searched policy (allowed: {', '.join(INIT_FROM_ALGOS)})")
     probe = make_env(cfg.env.id, cfg.env.kwargs, cfg.env.max_episode_steps)
     try:
         observation_space, action_space = probe.observation_space, probe.action_space
@@ -141,7 +149,7 @@ def load_trained_policy(run_dir: Path | str, checkpoint: Path | str | None = Non
     load_policy_state(network, state["policy"])
     network.eval()
     snapshot = None
-    if uses_normalization(cfg.ars.variant):
+    if engine_normalizes(cfg):
         normalizer = ObservationNormalizer()
         normalizer.load_state_dict(state["normalizer"])
         snapshot = normalizer.snapshot()

@@ -34,6 +34,8 @@ from piars.nets.encoder import (
 from piars.nets.head import PolicyHead
 from piars.nets.tensors import as_float_tensor
 
+# The foothold x and z offsets of the legs FR, FL, RR, RL in the 20-d command (docs/ENV_API.md).
+FOOTHOLD_XZ_ACTIONS = (0, 3, 6, 9, 2, 5, 8, 11)
 # Names of the parameter subsets that ARS can search.
 SEARCH_SUBSETS = ("head", "all")
 # Parameter initialisations; see `init_policy_parameters`.
@@ -52,6 +54,13 @@ class VisualPolicyConfig:
     clip_observations: float | None = NORMALIZER_CLIP
     min_std: float = NORMALIZER_MIN_STD
     init: str = "scaled"
+    # Beyond the paper: the action dimensions in ``binned_actions`` chosen over
+    # ``action_bins`` values (odd, >= 3; 0: every dimension regressed, the paper's head),
+    # decoded by the mean of the bins within ``bin_window`` of the most likely one
+    # (`piars.nets.head.decode_bins`). The default list: each leg's foothold x and z offset.
+    action_bins: int = 0
+    binned_actions: tuple[int, ...] = FOOTHOLD_XZ_ACTIONS
+    bin_window: int = 1
 
     def validate(self) -> None:
         if self.init not in INIT_SCHEMES:
@@ -63,6 +72,16 @@ class VisualPolicyConfig:
         if len(self.head_hidden) == 0 or any(int(h) < 1 for h in self.head_hidden):
             raise ConfigError(f"policy.head_hidden: a non-empty list of sizes >= 1, "
                               f"got {self.head_hidden}")
+        bins = self.action_bins
+        if not isinstance(bins, int) or isinstance(bins, bool) or bins < 0 or (
+                bins != 0 and (bins < 3 or bins % 2 == 0)):
+            raise ConfigError(f"policy.action_bins: 0 (no binned dimension) or an odd integer "
+                              f">= 3, got {bins!r}")
+        if bins and not self.binned_actions:
+            raise ConfigError("policy.binned_actions: a non-empty list of action indices "
+                              "when policy.action_bins > 0")
+        if not isinstance(self.bin_window, int) or self.bin_window < 0:
+            raise ConfigError(f"policy.bin_window: an integer >= 0, got {self.bin_window!r}")
 
 
 def _config_fields(policy_kwargs: Mapping[str, object]) -> dict[str, object]:
@@ -72,8 +91,13 @@ def _config_fields(policy_kwargs: Mapping[str, object]) -> dict[str, object]:
     if unknown:
         raise ConfigError(f"policy.kwargs: unknown {unknown}; allowed: {', '.join(sorted(fields))}")
     values = dict(policy_kwargs)
-    if "head_hidden" in values:
-        values["head_hidden"] = tuple(int(h) for h in values["head_hidden"])  # YAML gives a list
+    for name in ("head_hidden", "binned_actions"):
+        if name in values:
+            try:
+                values[name] = tuple(int(h) for h in values[name])  # YAML gives a list
+            except (TypeError, ValueError):
+                raise ConfigError(f"policy.kwargs.{name}: a list of integers, got "
+                                  f"{values[name]!r}") from None
     return values
 
 
@@ -325,7 +349,9 @@ def build_policy(
     with torch.random.fork_rng(devices=[]):
         encoder = build_encoder(config, shapes)
         head = PolicyHead(config.latent_dim + encoder.proprio_dim, action_space.low,
-                          action_space.high, hidden=config.head_hidden)
+                          action_space.high, hidden=config.head_hidden,
+                          binned=config.binned_actions, bins=config.action_bins,
+                          bin_window=config.bin_window)
         policy = VisualPolicy(encoder, head, flat_observation=flat)
     init_policy_parameters(policy, generator, config.init)
     return policy
@@ -341,7 +367,8 @@ def init_policy_parameters(policy: VisualPolicy, generator: torch.Generator, sch
     ``scaled`` (default): He-uniform weights (variance 2/fan_in) for the CNN layers, which
     feed ReLUs; LeCun-uniform (variance 1/fan_in) for the tanh layers (projection and head);
     zero biases; and a zero output layer, so the policy starts at the middle of the action
-    bounds (the nominal gait in our environments), as ARS starts linear policies at zero.
+    bounds (the nominal gait in our environments), as ARS starts linear policies at zero
+    (a binned head: with the middle bin the most likely, `PolicyHead.start_at_middle`).
     The paper does not state its initialisation.
     """
     if scheme not in INIT_SCHEMES:
@@ -359,6 +386,7 @@ def init_policy_parameters(policy: VisualPolicy, generator: torch.Generator, sch
         if layer.bias is not None:
             layer.bias.zero_()
     policy.head.mlp[-1].weight.zero_()
+    policy.head.start_at_middle()
 
 
 def make_visual_policy(

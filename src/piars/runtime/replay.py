@@ -387,3 +387,66 @@ class TransitionReplay(ReplayBuffer):
         episodes = np.asarray(state["episodes"], dtype=np.int64).reshape(-1, 3)
         self._terminal[:] = 0.0
         self._terminal[_rows_in_order(episodes, self.capacity)] = state["terminal"]
+
+
+class LabelledReplay(ReplayBuffer):
+    """The episodes of teacher rollouts (DAgger): each observation with the teacher's action
+    as its label (stored where the base class stores the action) and the legs lifting off
+    during its step; bounded by ``capacity_steps``, oldest episodes evicted first.
+
+    ``labelled_rows`` lists every stored observation that has a label (all but each episode's
+    final one), oldest first; ``batch(rows)`` reads them. An epoch is a permutation of them.
+    """
+
+    LEGS = 4
+
+    def __init__(self, capacity_steps: int, observation_shapes: Mapping[str, Sequence[int]],
+                 action_dim: int, depth_keys: Iterable[str] | None = None,
+                 depth_format: str = "uint16_mm", depth_scale_m: float = 1e-3) -> None:
+        super().__init__(capacity_steps, 1, observation_shapes, action_dim, depth_keys,
+                         depth_format, depth_scale_m)
+        self._lifting = np.zeros((self.capacity, self.LEGS), dtype=bool)
+
+    @property
+    def num_labels(self) -> int:
+        return sum(rows - 1 for _, _, rows in self._episodes)
+
+    def add_labelled_episode(self, observations: Mapping[str, np.ndarray], labels: np.ndarray,
+                             lifting: np.ndarray, rewards: np.ndarray) -> int | None:
+        """observations (T + 1, ...) per key, labels (T, A), lifting (T, 4), rewards (T,)."""
+        lifting = np.asarray(lifting, dtype=bool)
+        transitions = np.shape(labels)[0]
+        if lifting.shape != (transitions, self.LEGS):
+            raise ValueError(f"replay lifting: expected ({transitions}, {self.LEGS}), got "
+                             f"{lifting.shape}")
+        episode_id = self.add_episode(observations, labels, rewards)
+        if episode_id is None:
+            return None
+        _, start, rows = self._episodes[-1]
+        index = (start + np.arange(rows)) % self.capacity
+        self._lifting[index] = False
+        # an episode longer than the capacity keeps its last rows, as the base class does
+        self._lifting[index[:-1]] = lifting[transitions - (rows - 1):]
+        return episode_id
+
+    def labelled_rows(self) -> np.ndarray:
+        """The rows of every labelled observation, oldest first."""
+        parts = [(start + np.arange(rows - 1)) % self.capacity for _, start, rows in
+                 self._episodes]
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+    def batch(self, rows: np.ndarray) -> dict[str, Any]:
+        """``obs`` {key: (B, ...)} (decoded to float32), ``labels`` (B, A), ``lifting`` (B, 4)."""
+        return {"obs": {key: self._decode(key, self._obs[key][rows]) for key in self.shapes},
+                "labels": self._actions[rows], "lifting": self._lifting[rows]}
+
+    def state_dict(self) -> dict[str, Any]:
+        state = super().state_dict()
+        state["lifting"] = self._lifting[_rows_in_order(self._episodes, self.capacity)]
+        return state
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        super().load_state_dict(state)
+        episodes = np.asarray(state["episodes"], dtype=np.int64).reshape(-1, 3)
+        self._lifting[:] = False
+        self._lifting[_rows_in_order(episodes, self.capacity)] = state["lifting"]

@@ -4,6 +4,11 @@ The learner sends a `Broadcast` once per iteration (the full policy state, the s
 parameters theta, the frozen normaliser) and then `RolloutSpec`s, each naming a direction by its
 noise offset and sign plus the environment seed. A rollout depends on nothing else, so any worker
 may run any spec and the results are the same.
+
+A worker built with a ``teacher`` (DAgger, `piars.algos.dagger`) also runs teacher rollouts: a
+spec with a ``beta`` asks the teacher, which reads the worker's environment (ground truth), for
+its action at every step, executes it with probability ``beta`` (else the policy's), and
+returns the teacher's actions as labels with the trajectory.
 """
 
 from __future__ import annotations
@@ -18,7 +23,9 @@ import torch
 
 import piars.envs  # noqa: F401  (registers the piars environment ids in this process)
 from piars.env_kwargs import episode_steps
+from piars.errors import ConfigError
 from piars.moments import Moments
+from piars.plugins import resolve
 from piars.runtime.episodes import episode_outcome
 from piars.runtime.noise import STREAM_INIT, derive_seed, shared_noise_table
 from piars.runtime.normalizer import MomentsCollector, NormalizerSnapshot
@@ -48,6 +55,8 @@ class WorkerSpec:
     run_seed: int
     # Horizon of the evaluation rollouts (train=False); None: max_episode_steps.
     eval_max_episode_steps: int | None = None
+    # A name in TEACHERS: the teacher of the specs with a beta (DAgger); None: no teacher.
+    teacher: str | None = None
 
 
 @dataclass(frozen=True)
@@ -70,6 +79,10 @@ class RolloutSpec:
     env_seed: int
     train: bool = True    # training rollouts shift rewards and collect normaliser statistics
     record: bool = False  # return the whole trajectory
+    # A teacher rollout (needs record): the teacher labels every step and acts with this
+    # probability, drawn per step from numpy's generator seeded with mix_seed.
+    beta: float | None = None
+    mix_seed: int = 0
 
 
 @dataclass
@@ -81,6 +94,11 @@ class Trajectory:
     rewards: np.ndarray        # unshifted environment rewards
     terminated: np.ndarray     # bool per step
     truncated: bool            # whether the episode ended on the time limit
+    # Teacher rollouts only: the teacher's action at each of the T observations, the legs
+    # that lift off during each step (bool (T, 4), FR FL RR RL), and whether it acted.
+    labels: np.ndarray | None = None
+    lifting: np.ndarray | None = None
+    teacher_acted: np.ndarray | None = None
 
 
 @dataclass
@@ -101,6 +119,21 @@ def success_rate(flags: Sequence[bool | None]) -> float:
     """Share of episodes that succeeded; NaN if the env reports no success signal."""
     known = [bool(f) for f in flags if f is not None]
     return float(np.mean(known)) if known else float("nan")
+
+
+# Teachers a worker can hold: name -> "module:class"; a class built without arguments, with
+# ``act(env) -> action`` (normalised, reading the env itself) and ``lifting_legs`` (bool (4,):
+# the legs that lift off during the step of the latest act).
+TEACHERS = {
+    "oracle": "piars.envs.oracle:SteppingStoneOracle",
+    "sensor_limited": "piars.envs.oracle:SensorLimitedOracle",
+}
+
+
+def make_teacher(name: str) -> Any:
+    if name not in TEACHERS:
+        raise ConfigError(f"dagger.teacher={name!r} is unknown (allowed: {', '.join(TEACHERS)})")
+    return resolve(TEACHERS[name], f"dagger.teacher={name!r}")()
 
 
 def make_env(env_id: str, kwargs: Mapping[str, Any], max_episode_steps: int | None
@@ -162,6 +195,16 @@ class RolloutWorker:
         shift = b.reward_shift if spec.train else 0.0
 
         env = self._env_for(spec)
+        teacher = mix = None
+        if spec.beta is not None:
+            if self.spec.teacher is None or not spec.record:
+                raise ValueError("a rollout with a beta needs a worker with a teacher and "
+                                 "record=True")
+            # a fresh teacher per episode: nothing it caches carries over from another course,
+            # so the labels do not depend on which worker ran which episode before
+            teacher = make_teacher(self.spec.teacher)
+            mix = np.random.default_rng(spec.mix_seed)
+        labels, lifting, acted = [], [], []
         obs, _ = env.reset(seed=spec.env_seed)
         observations, actions, rewards, terminals = [obs], [], [], []
         total = raw = 0.0
@@ -170,7 +213,15 @@ class RolloutWorker:
         while True:
             if collector is not None:
                 collector.add(obs)
-            action = self.act(normalize(obs) if normalize is not None else obs)
+            if teacher is not None:
+                label = np.asarray(teacher.act(env), np.float32)
+                labels.append(label)
+                lifting.append(np.asarray(teacher.lifting_legs, bool).copy())
+                acted.append(bool(mix.random() < spec.beta))
+            if teacher is not None and acted[-1]:
+                action = label
+            else:
+                action = self.act(normalize(obs) if normalize is not None else obs)
             obs, reward, terminated, truncated, info = env.step(action)
             reward = float(reward)
             raw += reward
@@ -189,6 +240,10 @@ class RolloutWorker:
             trajectory = Trajectory(_stack(observations), np.stack(actions),
                                     np.asarray(rewards, np.float64),
                                     np.asarray(terminals, bool), bool(truncated))
+            if teacher is not None:
+                trajectory.labels = np.stack(labels)
+                trajectory.lifting = np.stack(lifting)
+                trajectory.teacher_acted = np.asarray(acted, bool)
         return RolloutResult(spec, total, raw, steps,
                              collector.moments() if collector is not None else None, trajectory,
                              *episode_outcome(info))
