@@ -13,7 +13,9 @@ One iteration is one DAgger round:
 2. `DAgger.update`: the rollouts' observation statistics join the normaliser (merged in
    rollout order, as ARS V2 does), the labelled episodes join one aggregated dataset of at most
    ``dagger.capacity_steps`` observations (oldest episodes out first), and the student takes
-   ``dagger.epochs`` passes over the whole dataset (at most ``max_gradient_steps`` steps).
+   ``dagger.epochs`` shuffled passes over the whole dataset (or ``dagger.gradient_steps``
+   steps, as many passes as that takes: a student whose rollouts end early adds little data,
+   and still needs the steps).
 The loss per step: squared error on the regressed dimensions (squashed to [-1, 1]) and
 cross-entropy against two-hot targets on the binned ones, each dimension of a leg's foothold
 and swing height weighted ``dagger.liftoff_weight`` on the steps where that leg lifts off,
@@ -89,8 +91,9 @@ class DAggerConfig:
     beta_min: float = 0.0               # ... but never below this
     capacity_steps: int = 200_000       # the aggregated dataset's bound, in observations
     depth_format: str = "uint16_mm"     # how the dataset stores depth (replay.depth_format)
-    epochs: int = 2                     # passes over the dataset per round
-    max_gradient_steps: int | None = None  # per round, at most (None: the epochs decide)
+    epochs: int = 2                     # passes over the dataset per round ...
+    gradient_steps: int | None = None   # ... or, when set, exactly this many steps per round
+                                        # (in shuffled passes, the last one cut short)
     batch_size: int = 256
     learning_rate: float = 3e-4         # Adam
     max_grad_norm: float | None = 10.0  # clip the global gradient norm; None: no clipping
@@ -108,9 +111,9 @@ class DAggerConfig:
         if not isinstance(self.capacity_steps, int) or self.capacity_steps < 2:
             raise ConfigError(f"dagger.capacity_steps={self.capacity_steps!r} must be an "
                               "integer >= 2")
-        if self.max_gradient_steps is not None and self.max_gradient_steps < 1:
-            raise ConfigError(f"dagger.max_gradient_steps={self.max_gradient_steps} must be "
-                              ">= 1 or null (the epochs decide)")
+        if self.gradient_steps is not None and self.gradient_steps < 1:
+            raise ConfigError(f"dagger.gradient_steps={self.gradient_steps} must be "
+                              ">= 1 or null (dagger.epochs decides)")
         for name in ("beta_first", "beta_decay", "beta_min"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
@@ -276,7 +279,8 @@ class DAgger:
                                             for k, v in normalized.items()})
 
     def train_round(self, round_: int) -> dict[str, float]:
-        """``dagger.epochs`` shuffled passes over the dataset; the round's mean losses."""
+        """``dagger.epochs`` shuffled passes over the dataset (or ``dagger.gradient_steps``
+        steps); the round's mean losses."""
         d = self.dagger_config
         rows = self.dataset.labelled_rows()
         rng = stream_rng(self.config.seed, STREAM_DAGGER_SHUFFLE, round_)
@@ -286,7 +290,9 @@ class DAgger:
         head = self.policy.head
         self.policy.train()
         done = False
-        for _ in range(d.epochs):
+        passes = d.epochs if d.gradient_steps is None else math.ceil(
+            d.gradient_steps / math.ceil(rows.size / d.batch_size))
+        for _ in range(passes):
             order = rows[rng.permutation(rows.size)]
             for start in range(0, order.size, d.batch_size):
                 batch = self.dataset.batch(order[start:start + d.batch_size])
@@ -315,7 +321,7 @@ class DAgger:
                         gap = (parts["squashed"][mask, entry] - parts["target"][mask, entry])
                         x_error_m += float(gap.abs().sum()) * 0.5 * FOOTHOLD_X_RANGE_M
                         x_count += int(mask.sum())
-                if d.max_gradient_steps is not None and steps >= d.max_gradient_steps:
+                if d.gradient_steps is not None and steps >= d.gradient_steps:
                     done = True
                     break
             if done:

@@ -1,10 +1,11 @@
 # DAgger (docs/DAGGER.md): a depth student of the stone-course oracle on uneven stepping stones.
 # The student is the paper's network with each leg's foothold x and z offset chosen over 31
 # bins (the oracle's 5 mm grid of x offsets); the oracle labels every step in the workers.
-# 24 episodes of 40 s per round, the first executed by the oracle, then beta halves each round;
-# 3 passes over the aggregated dataset (at most 250,000 observations, 850 MB) per round;
-# 15 rounds. Evaluation: 5 fixed courses (eval seed 1000) at 40 s every 3 rounds.
-description: "DAgger: a depth student of the oracle on uneven stepping stones (binned footholds, 15 rounds)"
+# 24 episodes of 40 s per round, the first executed by the oracle, then beta falls by 0.8 a
+# round; 1,500 Adam steps (batch 256) over the aggregated dataset (at most 250,000
+# observations, 850 MB) per round; 12 rounds. Evaluation: 5 fixed courses (eval seed 1000) at
+# 40 s every 3 rounds.
+description: "DAgger: a depth student of the oracle on uneven stepping stones (binned footholds, 12 rounds)"
 algo: dagger
 seed: 0
 env:
@@ -18,11 +19,11 @@ dagger:
   teacher: oracle
   episodes_per_round: 24
   beta_first: 1.0
-  beta_decay: 0.5
+  beta_decay: 0.8
   capacity_steps: 250000
-  epochs: 3
+  gradient_steps: 1500
   batch_size: 256
-  learning_rate: 3.0e-4
+  learning_rate: 1.0e-3
   liftoff_weight: 10.0
 eval:
   every: 3
@@ -31,5 +32,5 @@ eval:
   seed: 1000
   max_episode_steps: 800
 train:
-  max_iterations: 15
+  max_iterations: 12
   checkpoint_every: 1
