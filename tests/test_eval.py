@@ -65,6 +65,16 @@ def test_eval_cli_on_another_task(trained_run, capsys):
     assert data["results"][0]["steps"] == 4
 
 
+def test_eval_on_the_other_engine(trained_run):
+    run_dir, _ = trained_run
+    summary = evaluate_run(run_dir, episodes=1, seed=0, engine="pybullet")
+    data = json.loads((run_dir / "eval-pybullet.json").read_text())
+    assert data["engine"] == "pybullet" and summary.episodes == 1
+    assert data["termination_counts"] == {"max_episode_steps": 1}
+    mujoco = evaluate_run(run_dir, episodes=1, seed=0, write=False)  # the training engine
+    assert summary.results[0].episode_return != mujoco.results[0].episode_return
+
+
 @pytest.mark.parametrize("args, message", [
     (["--episodes", "0"], "--episodes"),
     (["--task", "piars/Nope-v0"], "env.id"),
@@ -72,6 +82,7 @@ def test_eval_cli_on_another_task(trained_run, capsys):
     # Same shapes, other camera layout: the policy would read the images wrongly.
     (["--task", "piars/FourStoneCourse-v0"], "cameras are laid out as 'front45'"),
     (["--time-limit-s", "-1"], "--time-limit-s"),
+    (["--engine", "ode"], "--engine"),
 ])
 def test_eval_cli_errors(trained_run, capsys, args, message):
     run_dir, _ = trained_run

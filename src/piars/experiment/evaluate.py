@@ -1,13 +1,14 @@
 """Evaluate a run folder's policy on a task:
 
-    piars eval RUN_DIR [--task ID] [--episodes N] [--seed S] [--time-limit-s T]
+    piars eval RUN_DIR [--task ID] [--episodes N] [--seed S] [--time-limit-s T] [--engine E]
 
 Each episode runs the latest checkpoint's policy exactly as the training rollouts did
 (`piars.experiment.run_folder.load_trained_policy`), unperturbed, from its own environment seed.
 Reported: success rate (the task's ``info["success"]`` at the end of the episode: the course
 crossed, the goal reached), mean return with its standard error, distance travelled (straight
 line from the start, m), episode length, and a count of termination reasons. A table goes to the
-terminal and the JSON to ``RUN_DIR/eval.json`` (``eval-<task>.json`` with ``--task``).
+terminal and the JSON to ``RUN_DIR/eval.json`` (``eval-<task>.json`` with ``--task``,
+``-<engine>`` added with ``--engine``: a piars task on the other physics engine).
 Any registered task works as long as its observations match the training task's (for example a
 stepping-stone policy on ``piars/FourStoneCourse-v1`` or ``piars/EasySteppingStones-v1``).
 """
@@ -28,6 +29,7 @@ from tqdm import tqdm
 
 from piars.config import check_env_id
 from piars.envs import registered_camera_layout
+from piars.envs.physics import ENGINES
 from piars.errors import ConfigError
 from piars.experiment.checkpoint import atomic_write_text
 from piars.experiment.pretrained import resolve_run_dir
@@ -69,6 +71,7 @@ class EvalSummary:
     termination_counts: dict[str, int]
     wall_s: float
     results: list[EpisodeResult] = field(default_factory=list)
+    engine: str | None = None  # the physics engine, where --engine chose it
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -113,10 +116,11 @@ def episode_seeds(seed: int, episodes: int) -> list[int]:
     return [derive_seed(seed, STREAM_EVAL_CLI, k) for k in range(episodes)]
 
 
-def task_env_args(trained: TrainedPolicy, task: str | None, time_limit_s: float | None
-                  ) -> tuple[str, dict[str, Any], int | None]:
+def task_env_args(trained: TrainedPolicy, task: str | None, time_limit_s: float | None,
+                  engine: str | None = None) -> tuple[str, dict[str, Any], int | None]:
     """(env id, kwargs, max_episode_steps): the training task's settings when it is the same
-    task, else the task's defaults; ``time_limit_s`` overrides a piars task's time limit."""
+    task, else the task's defaults; ``time_limit_s`` overrides a piars task's time limit,
+    ``engine`` its physics engine."""
     cfg = trained.config
     env_id = cfg.env.id if task is None else task
     if env_id == cfg.env.id:
@@ -132,6 +136,12 @@ def task_env_args(trained: TrainedPolicy, task: str | None, time_limit_s: float 
         kwargs["time_limit_s"] = float(time_limit_s)
         if max_steps is not None:  # the time limit decides, not the training horizon
             max_steps = None
+    if engine is not None:
+        if not env_id.startswith("piars/"):
+            raise ConfigError(f"--engine: only for piars/ tasks, not {env_id!r}")
+        if engine not in ENGINES:
+            raise ConfigError(f"--engine={engine!r} is unknown (allowed: {', '.join(ENGINES)})")
+        kwargs["engine"] = engine
     return env_id, kwargs, max_steps
 
 
@@ -167,14 +177,15 @@ def evaluation_episode(trained: TrainedPolicy, env: Any, seed: int) -> EpisodeRe
 
 def evaluate_run(run_dir: Path | str, task: str | None = None, episodes: int = 10, seed: int = 0,
                  time_limit_s: float | None = None, write: bool = True,
-                 progress: bool = False) -> EvalSummary:
-    """`episodes` seeded episodes of RUN_DIR's policy; ``progress``: a bar on stderr."""
+                 progress: bool = False, engine: str | None = None) -> EvalSummary:
+    """`episodes` seeded episodes of RUN_DIR's policy; ``progress``: a bar on stderr;
+    ``engine``: a piars task on that physics engine instead of the training config's."""
     if episodes < 1:
         raise ConfigError(f"--episodes: must be >= 1, got {episodes}")
     if task is not None:
         check_env_id(task)
     trained = load_trained_policy(run_dir)
-    env_id, kwargs, max_steps = task_env_args(trained, task, time_limit_s)
+    env_id, kwargs, max_steps = task_env_args(trained, task, time_limit_s, engine)
     env = make_env(env_id, kwargs, max_steps)
     t0 = time.perf_counter()
     try:
@@ -198,9 +209,11 @@ def evaluate_run(run_dir: Path | str, task: str | None = None, episodes: int = 1
         str(run_dir), str(trained.checkpoint), trained.iteration, env_id, episodes, seed,
         float(np.mean([r.success for r in results])), _mean(returns), _sem(returns),
         _mean(distances), _sem(distances), float(np.mean([r.steps for r in results])), counts,
-        time.perf_counter() - t0, results)
+        time.perf_counter() - t0, results, engine)
     if write:
-        name = "eval.json" if task is None else f"eval-{env_id.replace('/', '_')}.json"
+        name = "eval" if task is None else f"eval-{env_id.replace('/', '_')}"
+        name += "" if engine is None else f"-{engine}"
+        name += ".json"
         text = json.dumps(_json_safe(summary.as_dict()), indent=1, allow_nan=False)
         atomic_write_text(Path(run_dir) / name, text + "\n")
     return summary
@@ -219,6 +232,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seeds the episode seeds")
     p.add_argument("--time-limit-s", type=float, metavar="T",
                    help="episode time limit of a piars task (default: the task's own)")
+    p.add_argument("--engine", metavar="E", help="physics engine of a piars task (default: "
+                   "the training config's): mujoco or pybullet")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_eval)
 
@@ -226,6 +241,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def cmd_eval(args: argparse.Namespace) -> int:
     run_dir, shipped = resolve_run_dir(args.run_dir, args.pretrained)
     summary = evaluate_run(run_dir, args.task, args.episodes, args.seed, args.time_limit_s,
-                           write=not shipped, progress=not args.no_progress)
+                           write=not shipped, progress=not args.no_progress,
+                           engine=args.engine)
     print(summary.table())
     return 0
