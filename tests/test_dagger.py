@@ -102,13 +102,21 @@ def test_resume_repeats_an_uninterrupted_run_exactly(tmp_path):
         assert second.algorithm.gradient_steps == straight.algorithm.gradient_steps
 
 
-def test_pool_gives_the_serial_runs_student_to_the_bit():
-    states = []
-    for backend in (["backend.name=serial"], ["backend.name=pool", "backend.workers=2"]):
-        with Runner(tiny("train.max_iterations=2", *backend)) as runner:
-            runner.train()
-            states.append(algorithm_state(runner))
-    assert_same_state(*states)
+@pytest.fixture(scope="module")
+def serial_student():
+    with Runner(tiny("train.max_iterations=2")) as runner:
+        runner.train()
+        return algorithm_state(runner)
+
+
+@pytest.mark.parametrize("backend", ["pool", "ray"])
+def test_pool_and_ray_give_the_serial_runs_student_to_the_bit(serial_student, backend):
+    if backend == "ray":
+        pytest.importorskip("ray")
+    with Runner(tiny("train.max_iterations=2", f"backend.name={backend}",
+                     "backend.workers=2")) as runner:
+        runner.train()
+        assert_same_state(algorithm_state(runner), serial_student)
 
 
 @pytest.mark.parametrize("overrides, field", [
