@@ -41,29 +41,32 @@ from piars.runtime.threads import limit_threads
 
 limit_threads()
 
+import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 from piars.config import read_yaml  # noqa: E402
-from piars.envs import registered_camera_layout  # noqa: E402
+from piars.envs import POLICY_DT_S, registered_camera_layout  # noqa: E402
 from piars.envs.oracle import SensorLimitedOracle, SteppingStoneOracle  # noqa: E402
 from piars.envs.sensors.cameras import default_cameras  # noqa: E402
 from piars.experiment.campaign import (  # noqa: E402
+    PRESETS,
     RunSettings,
+    algo_env_id,
     core_hours,
     curves_report,
     markdown_report,
+    paired_differences,
     run_one,
     status_lines,
     task_env_id,
 )
 from piars.experiment.evaluate import episode_seeds, evaluate_run  # noqa: E402
 from piars.experiment.logger import read_metrics  # noqa: E402
-from piars.experiment.stats import mean_stderr_scalar  # noqa: E402
 from piars.runtime.episodes import run_episode  # noqa: E402
 from piars.runtime.noise import STREAM_ENV, STREAM_EVAL, derive_seed  # noqa: E402
 from piars.runtime.rollout import make_env  # noqa: E402
 
-ALGOS = ("piars", "ars_e2e")
+ALGOS = tuple(PRESETS)  # piars, ars_e2e and the privileged reference ars_scan
 MAX_EPISODES_BETWEEN_EVALUATIONS = 250
 # The scripted oracle plans footholds on stone courses only (on quincuncial piles it falls
 # within 2 s, as action 0 does).
@@ -93,11 +96,7 @@ def check_disjoint(args: argparse.Namespace, training_episodes: int) -> None:
 
 def horizon_steps(env_id: str) -> int:
     """The task's full time limit in policy steps (its registered max_episode_steps)."""
-    env = make_env(env_id, {"cameras": False}, None)
-    try:
-        return int(env.spec.max_episode_steps)
-    finally:
-        env.close()
+    return int(gym.spec(env_id).max_episode_steps)
 
 
 def run_policy(env_id: str, policy: str, seeds: list[int], engine: str) -> dict:
@@ -121,34 +120,46 @@ def run_policy(env_id: str, policy: str, seeds: list[int], engine: str) -> dict:
             "episodes": len(seeds)}
 
 
+def final_task(args: argparse.Namespace) -> str:
+    return args.final_task or args.task
+
+
 def references(args: argparse.Namespace, root: Path) -> dict:
+    """Each reference policy on the training-time courses of --task and on the final courses
+    of the final task, cached in ROOT/<task>-references.json."""
     path = root / f"{args.task}-references.json"
     if path.is_file():
         return json.loads(path.read_text())
     out = {}
-    courses = {"training_time": evaluation_seeds(args.eval_seed, args.eval_episodes),
-               "final": episode_seeds(args.final_seed, args.final_episodes)}
-    policies = (REFERENCE_POLICIES if args.task in ORACLE_COURSES else ("action0",))
-    env_id = task_env_id(args.task, args.env_version)
-    for policy in policies:
-        out[policy] = {name: run_policy(env_id, policy, seeds, args.engine)
-                       for name, seeds in courses.items()}
+    courses = {"training_time": (args.task, evaluation_seeds(args.eval_seed, args.eval_episodes)),
+               "final": (final_task(args), episode_seeds(args.final_seed, args.final_episodes))}
+    for policy in REFERENCE_POLICIES:
+        out[policy] = {name: run_policy(task_env_id(task, args.env_version), policy, seeds,
+                                        args.engine)
+                       for name, (task, seeds) in courses.items()
+                       if policy == "action0" or task in ORACLE_COURSES}
         print(f"{args.task} {policy}: {out[policy]}", flush=True)
-    path.write_text(json.dumps(out, indent=1) + "\n")
-    return out
+    path.write_text(json.dumps({k: v for k, v in out.items() if v}, indent=1) + "\n")
+    return json.loads(path.read_text())
 
 
-def final_evaluation(run_dir: Path, args: argparse.Namespace, time_limit_s: float) -> dict:
+def final_evaluation(run_dir: Path, algo: str, args: argparse.Namespace) -> dict:
+    """The run's last policy on the final courses (the final task's id for its algorithm) at
+    their full time limit, cached in RUN/final_eval.json."""
+    env_id = algo_env_id(final_task(args), algo, args.env_version)
     path = run_dir / "final_eval.json"
     if path.is_file():
         found = json.loads(path.read_text())
         if found["iteration"] == _last_iteration(run_dir) and found["episodes"] == \
-                args.final_episodes and found["seed"] == args.final_seed:
+                args.final_episodes and found["seed"] == args.final_seed and \
+                found.get("env_id", env_id) == env_id:  # files before --final-task: the task's
             return found
-    summary = evaluate_run(run_dir, episodes=args.final_episodes, seed=args.final_seed,
-                           time_limit_s=time_limit_s, write=False)
+    time_limit_s = horizon_steps(env_id) * POLICY_DT_S
+    summary = evaluate_run(run_dir, task=env_id, episodes=args.final_episodes,
+                           seed=args.final_seed, time_limit_s=time_limit_s, write=False)
     found = {"iteration": summary.iteration, "episodes": summary.episodes,
-             "seed": summary.seed, "success_rate": summary.success_rate,
+             "seed": summary.seed, "env_id": env_id, "time_limit_s": time_limit_s,
+             "success_rate": summary.success_rate,
              "distance_mean_m": summary.distance_mean_m, "return_mean": summary.return_mean,
              "termination_counts": summary.termination_counts}
     path.write_text(json.dumps(found, indent=1) + "\n")
@@ -163,7 +174,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--task", default="UnevenSteppingStones")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    p.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS))
+    p.add_argument("--algos", nargs="+", choices=ALGOS, default=["piars", "ars_e2e"],
+                   help="ars_scan: the privileged reference, ARS on a true height scan "
+                        "(default: piars ars_e2e)")
     p.add_argument("--episodes", type=int, default=5000, help="training episodes per run")
     p.add_argument("--directions", type=int, default=4)
     p.add_argument("--top", type=int, default=2)
@@ -173,6 +186,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-seed", type=int, default=1000)
     p.add_argument("--final-episodes", type=int, default=50)
     p.add_argument("--final-seed", type=int, default=2000)
+    p.add_argument("--final-task", default=None, metavar="TASK",
+                   help="judge the final policies (and the references' final figures) on this "
+                        "task's courses at its full time limit, e.g. FourStoneCourse after "
+                        "training on EasySteppingStones (default: --task)")
     p.add_argument("--engine", default="mujoco")
     p.add_argument("--set", dest="extra_overrides", action="append", default=[],
                    metavar="KEY=VALUE", help="a config override for every run (e.g. "
@@ -205,11 +222,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.curves:
         print(curves_report(args.root, args.task), end="")
         return 0
+    if args.final_task is not None:
+        task_env_id(args.final_task, args.env_version)  # a bad name, before anything runs
+        if args.engine != "mujoco":
+            raise SystemExit("--final-task: evaluates on the final task's defaults, whose engine "
+                             "is mujoco; allowed with --engine mujoco only")
     args.root.mkdir(parents=True, exist_ok=True)
     check_disjoint(args, args.episodes)
 
     horizon = horizon_steps(task_env_id(args.task, args.env_version))
-    control_dt_s = 0.05  # the tasks' policy step
     every = max(1, MAX_EPISODES_BETWEEN_EVALUATIONS // (2 * args.directions))
     settings = RunSettings(
         directions=args.directions, top=args.top, episodes=args.episodes, eval_every=every,
@@ -226,9 +247,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.train_only:
         return 0
 
-    time_limit_s = horizon * control_dt_s
+    time_limit_s = horizon * POLICY_DT_S
     with ThreadPoolExecutor(max_workers=args.lanes) as pool:
-        finals = list(pool.map(lambda d: final_evaluation(d, args, time_limit_s), run_dirs))
+        finals = list(pool.map(lambda job, d: final_evaluation(d, job[1], args), jobs, run_dirs))
     refs = references(args, args.root)
 
     # the figure, from the run folders
@@ -237,8 +258,11 @@ def main(argv: list[str] | None = None) -> int:
     # one panel per metric, each with the oracle's and action 0's figure on the same courses
     metrics = {"distance": "distance_mean_m", "success": "success_rate", "return": "return_mean"}
     lines = [f"{metric}:{name}={refs[name]['training_time'][key]:.3f}"
-             for metric, key in metrics.items() for name in REFERENCE_POLICIES if name in refs]
-    subprocess.run([sys.executable, "-m", "piars.cli", "plot", *map(str, run_dirs),
+             for metric, key in metrics.items() for name in REFERENCE_POLICIES
+             if "training_time" in refs.get(name, {})]
+    # every run of the task under --root, this invocation's algorithms and earlier ones'
+    plotted = sorted(d for d in args.root.glob(f"{args.task}-*-s*") if (d / "done").is_file())
+    subprocess.run([sys.executable, "-m", "piars.cli", "plot", *map(str, plotted),
                     "--out", str(out), "--metric", *metrics, "--title",
                     f"{args.task}: {len(args.seeds)} seeds, {args.directions} directions, "
                     f"{args.eval_episodes} fixed courses at {time_limit_s:.0f} s",
@@ -257,33 +281,31 @@ def main(argv: list[str] | None = None) -> int:
                      "final_return": final["return_mean"],
                      "final_termination_counts": final.get("termination_counts", {}),
                      "core_hours": round(core_hours(run_dir), 3), "run_dir": run_dir.name})
-    paired = []
-    by = {(r["algo"], r["seed"]): r for r in runs}
-    seeds = [s for s in args.seeds if ("piars", s) in by and ("ars_e2e", s) in by]
-    if len(seeds) >= 2:
-        diff_d = [by["piars", s]["final_distance_m"] - by["ars_e2e", s]["final_distance_m"]
-                  for s in seeds]
-        diff_s = [by["piars", s]["final_success_rate"] - by["ars_e2e", s]["final_success_rate"]
-                  for s in seeds]
-        (dm, dse), (sm, sse) = mean_stderr_scalar(diff_d), mean_stderr_scalar(diff_s)
-        paired.append({"task": args.task, "distance_diff_mean": dm, "distance_diff_se": dse,
-                       "success_diff_mean": sm, "success_diff_se": sse, "seeds": seeds})
-        print(f"PAIRED task={args.task} piars-ars_e2e distance={dm:+.3f} +- {dse:.3f} m "
-              f"success={sm:+.3f} +- {sse:.3f} seeds={len(seeds)}")
     for r in runs:
         print(f"RUN task={r['task']} algo={r['algo']} seed={r['seed']} "
               f"episodes={r['episodes']} final_distance_m={r['final_distance_m']:.3f} "
               f"final_success_rate={r['final_success_rate']:.2f} core_hours={r['core_hours']:.2f}")
 
-    # merge this task's entries into the JSON file, keeping the other tasks'
+    # merge this task's entries into the JSON file: this invocation's algorithms replace their
+    # own runs of the task, the other algorithms' runs (another invocation's) and tasks stay
     data = json.loads(args.json.read_text()) if args.json.is_file() else {}
-    data["runs"] = [r for r in data.get("runs", []) if r["task"] != args.task] + runs
+    mine = {(args.task, algo) for algo in args.algos}
+    data["runs"] = [r for r in data.get("runs", []) if (r["task"], r["algo"]) not in mine] + runs
+    paired = paired_differences(data["runs"], args.task)
+    for pair in paired:
+        print(f"PAIRED task={args.task} piars-{pair['baseline']} distance="
+              f"{pair['distance_diff_mean']:+.3f} +- {pair['distance_diff_se']:.3f} m success="
+              f"{pair['success_diff_mean']:+.3f} +- {pair['success_diff_se']:.3f} "
+              f"seeds={len(pair['seeds'])}")
     data["paired"] = [r for r in data.get("paired", []) if r["task"] != args.task] + paired
     data.setdefault("references", {})[args.task] = refs
     data.setdefault("settings", {})[args.task] = {
         "eval_seed": args.eval_seed, "eval_episodes": args.eval_episodes,
         "eval_every_iterations": every, "final_seed": args.final_seed,
         "final_episodes": args.final_episodes, "time_limit_s": time_limit_s,
+        "final_task": final_task(args),
+        "final_time_limit_s": horizon_steps(task_env_id(final_task(args), args.env_version))
+        * POLICY_DT_S,
         "engine": args.engine, "env_id": task_env_id(args.task, args.env_version),
         "command": " ".join(["python", "benchmarks/campaign.py", *(argv or sys.argv[1:])])}
     args.json.parent.mkdir(parents=True, exist_ok=True)

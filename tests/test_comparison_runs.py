@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from piars.config import load_config, to_dict
 from piars.experiment.campaign import config_differences, markdown_report, status_lines
 
@@ -78,3 +80,40 @@ def test_runs_are_on_the_tasks_newest_version_and_take_their_algorithms_override
     assert "pi.steps_per_iteration=20" in piars and "pi.steps_per_iteration=20" not in ars
     load_config("piars_quick", overrides=piars)  # each a valid config of its own algorithm
     load_config("ars_e2e_quick", overrides=ars)
+
+
+def test_the_privileged_reference_runs_on_the_height_scan_id_and_is_paired_with_piars():
+    from piars.experiment.campaign import (
+        RunSettings,
+        algo_env_id,
+        paired_differences,
+        run_overrides,
+    )
+
+    assert algo_env_id("UnevenSteppingStones", "ars_scan") == \
+        "piars/UnevenSteppingStonesHeightScan-v0"
+    assert algo_env_id("UnevenSteppingStones", "ars_e2e", "v0") == \
+        "piars/UnevenSteppingStones-v0"
+    with pytest.raises(SystemExit, match="QuincuncialPiles has no height-scan reference id"):
+        algo_env_id("QuincuncialPiles", "ars_scan")
+    settings = RunSettings(directions=16, top=8, episodes=10, eval_every=7, eval_episodes=10)
+    overrides = run_overrides("UnevenSteppingStones", 0, settings, "ars_scan")
+    assert "env.id=piars/UnevenSteppingStonesHeightScan-v0" in overrides
+    config = load_config("ars_scan_quick", overrides=overrides)
+    assert (config.algo, config.policy.name) == ("ars", "head")
+
+    def run(algo, seed, distance, success):
+        return {"task": "T", "algo": algo, "seed": seed, "final_distance_m": distance,
+                "final_success_rate": success}
+
+    runs = [run("piars", 0, 1.5, 0.1), run("piars", 1, 2.1, 0.0), run("piars", 2, 1.0, 0.0),
+            run("ars_e2e", 0, 1.0, 0.0), run("ars_e2e", 1, 2.0, 0.0),
+            run("ars_scan", 0, 3.0, 0.2), run("ars_scan", 1, 2.0, 0.0),
+            run("piars", 0, 9.0, 1.0) | {"task": "other"}]
+    pairs = {p["baseline"]: p for p in paired_differences(runs, "T")}
+    assert pairs["ars_e2e"]["seeds"] == [0, 1]  # only the seeds both ran
+    assert pairs["ars_e2e"]["distance_diff_mean"] == pytest.approx(0.3)
+    assert pairs["ars_e2e"]["distance_diff_se"] == pytest.approx(0.2)
+    assert pairs["ars_scan"]["distance_diff_mean"] == pytest.approx(-0.7)
+    assert pairs["ars_scan"]["success_diff_mean"] == pytest.approx(-0.05)
+    assert paired_differences(runs[:3], "T") == []  # no baseline: nothing to pair

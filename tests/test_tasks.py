@@ -19,7 +19,8 @@ from piars.errors import ConfigError
 FOUR_STONE_ORACLE_SEED = 0
 # Every registered camera task, both versions of the camera layout.
 TASK_IDS = sorted(env_id for env_id in gym.registry
-                  if env_id.startswith("piars/") and env_id != "piars/FlatGround-v0")
+                  if env_id.startswith("piars/") and env_id != "piars/FlatGround-v0"
+                  and "HeightScan" not in env_id)  # the privileged references: test_height_scan
 
 
 @pytest.mark.parametrize("engine", ENGINES)

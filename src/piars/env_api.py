@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 import piars.envs as registry
+from piars.envs import height_scan
 from piars.envs.control.controller import ACTION_DIM, ACTION_HIGH, ACTION_LOW, ACTION_NAMES
 from piars.envs.locomotion_env import (
     MAX_PITCH_RAD,
@@ -130,6 +131,33 @@ def _task_table(env_id: str) -> list[str]:
         env.close()
 
 
+def _height_scan_section(scan_ids: list[str]) -> list[str]:
+    """The privileged references: not tasks a robot can run."""
+    probe = gym.make(scan_ids[0], disable_env_checker=True)
+    try:
+        wrapper = probe.env
+        while not isinstance(wrapper, height_scan.HeightScanObservation):
+            wrapper = wrapper.env
+        points = len(wrapper.points_yaw_m)
+        size = probe.observation_space.shape[0]
+    finally:
+        probe.close()
+    low, high = height_scan.HEIGHT_RANGE_M
+    left, right = height_scan.FOOT_LINES_Y_M[::-1]
+    return ["## Privileged references: the true terrain instead of the cameras", "",
+            f"{', '.join(f'`{i}`' for i in scan_ids)}: the course of the same name (its newest "
+            "version's factory, cameras off, the same courses, rewards and episode ends) seen "
+            "through `piars.envs.height_scan.HeightScanObservation`. Not an observation a robot "
+            "has: the reference that splits what perception costs from what the search costs "
+            "(docs/RESULTS.md). The observation is one flat `Box` "
+            f"({size},) float32: {points} surface heights relative to the base (m, clipped to "
+            f"[{low:g}, {high:g}], a gap reads {low:g}), along the foot lines y = {left:.3f} m "
+            f"(left, first {points // 2}) and y = {right:.3f} m (right), from 0.3 m behind to "
+            "1.0 m ahead of the base in the yaw-aligned frame (`scan_start_m`, `scan_end_m`, "
+            "`points_per_line` change it), then `proprio` as above. Keyword arguments: those "
+            "of the course, except `cameras`.", ""]
+
+
 def markdown() -> str:
     """The text of docs/ENV_API.md."""
     out = [
@@ -205,8 +233,11 @@ def markdown() -> str:
         index = f"{first}" if first == last else f"{first}-{last}"
         out.append(f"| {index} | {what} | {unit} |")
     out += ["", "## Tasks", ""]
+    scan_ids = [env_id for env_id in registry._ENVIRONMENTS if "HeightScan" in env_id]
     for env_id in registry._ENVIRONMENTS:
-        out += _task_table(env_id)
+        if env_id not in scan_ids:
+            out += _task_table(env_id)
+    out += _height_scan_section(scan_ids)
     out += ["## Episode ends", "",
             "`terminated` with `info[\"termination_reason\"]` one of the reasons below, or "
             "`truncated` with reason `time_limit`. `gym.make(id, max_episode_steps=N)` with N "

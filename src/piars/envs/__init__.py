@@ -40,6 +40,11 @@ _ENVIRONMENTS: dict[str, tuple[str, float, dict]] = {
        for version, layout in CAMERA_LAYOUT_OF_VERSION.items()
        for name, (factory, time_limit_s) in _COURSE_TASKS.items()},
     "piars/IndoorNavigation-v0": (f"{_PAPER}:make_indoor_navigation", 60.0, {}),
+    # Privileged references, not tasks a robot can run: the true terrain heights ahead instead
+    # of the cameras (piars.envs.height_scan).
+    **{f"piars/{name}HeightScan-v0": ("piars.envs.height_scan:make_height_scan_reference",
+                                      _COURSE_TASKS[name][1], {"task": name})
+       for name in ("UnevenSteppingStones", "EasySteppingStones", "FourStoneCourse")},
 }
 
 
@@ -52,6 +57,12 @@ def registered_camera_layout(env_id: str, kwargs: dict | None = None) -> str | N
     if "camera_layout" not in spec_kwargs:
         return None
     return (kwargs or {}).get("camera_layout", spec_kwargs["camera_layout"])
+
+
+def task_versions(task: str) -> list[str]:
+    """The registered ids of ``piars/<task>``, oldest version first."""
+    return [env_id for _, env_id in sorted(
+        (int(k.rsplit("-v", 1)[1]), k) for k in gym.registry if k.startswith(f"piars/{task}-v"))]
 
 
 def max_episode_steps(time_limit_s: float) -> int:

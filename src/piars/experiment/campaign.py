@@ -31,15 +31,22 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import piars.envs  # noqa: F401  (registers the task ids task_env_id looks up)
 from piars.config import load_config, read_yaml, to_dict
+from piars.envs import task_versions
 from piars.errors import ConfigError
 from piars.experiment.checkpoint import list_checkpoints
 from piars.experiment.logger import read_metrics
 from piars.experiment.runner import RESUMABLE_PREFIXES
 from piars.experiment.stats import mean_stderr_scalar
 
-PRESETS = {"piars": "piars_quick", "ars_e2e": "ars_e2e_quick"}
+PRESETS = {"piars": "piars_quick", "ars_e2e": "ars_e2e_quick", "ars_scan": "ars_scan_quick"}
+# The privileged reference (ARS on a true height scan, piars.envs.height_scan): its runs see
+# the task through the task's height-scan id instead of its cameras.
+PRIVILEGED_ALGOS = ("ars_scan",)
+# What PI-ARS is compared with, seed by seed: the same network without PI, and the
+# privileged reference (what perception costs).
+BASELINES = ("ars_e2e", "ars_scan")
+BASELINE_LABELS = {"ars_e2e": "ARS", "ars_scan": "the height-scan reference (ars_scan)"}
 
 
 @dataclass(frozen=True)
@@ -63,17 +70,28 @@ class RunSettings:
 def task_env_id(task: str, version: str | None = None) -> str:
     """piars/<task>-<version>; without a version the newest one registered (the camera layout
     is part of the version: -v0 the first campaign's, -v1 the current one)."""
-    versions = sorted((int(k.rsplit("-v", 1)[1]), k) for k in gym.registry
-                      if k.startswith(f"piars/{task}-v"))
+    versions = task_versions(task)
     if not versions:
         raise SystemExit(f"piars/{task}: no such task")
     if version is None:
-        return versions[-1][1]
+        return versions[-1]
     env_id = f"piars/{task}-{version}"
     if env_id not in gym.registry:
         raise SystemExit(f"{env_id} is not registered (allowed versions: "
-                         f"{', '.join(f'v{v}' for v, _ in versions)})")
+                         f"{', '.join(v.rsplit('-', 1)[1] for v in versions)})")
     return env_id
+
+
+def algo_env_id(task: str, algo: str, version: str | None = None) -> str:
+    """The id `algo`'s runs of `task` train and are judged on: the task's (its `version`, the
+    newest without one), or for the privileged reference its height-scan id."""
+    if algo in PRIVILEGED_ALGOS:
+        env_id = f"piars/{task}HeightScan-v0"
+        if env_id not in gym.registry:
+            raise SystemExit(f"--algos {algo}: {task} has no height-scan reference id "
+                             f"({env_id} is not registered)")
+        return env_id
+    return task_env_id(task, version)
 
 
 def _flat(data: Mapping[str, Any], prefix: str = "") -> dict[str, object]:
@@ -99,7 +117,9 @@ def config_differences(found: Mapping[str, Any], expected: Mapping[str, Any]) ->
 def run_overrides(task: str, seed: int, settings: RunSettings, algo: str | None = None
                   ) -> list[str]:
     """The config overrides of one run (of `algo`) on top of its algorithm's quick preset."""
-    overrides = [f"seed={seed}", f"env.id={task_env_id(task, settings.env_version)}",
+    env_id = (algo_env_id(task, algo, settings.env_version) if algo is not None
+              else task_env_id(task, settings.env_version))
+    overrides = [f"seed={seed}", f"env.id={env_id}",
                  f"ars.num_directions={settings.directions}",
                  f"ars.top_directions={settings.top}",
                  f"eval.every={settings.eval_every}", f"eval.episodes={settings.eval_episodes}",
@@ -340,16 +360,39 @@ def markdown_report(data: Mapping[str, Any]) -> str:
                        f"{final['success_rate']:.2f} | | |")
         by = {(r["algo"], r["seed"]): r for r in runs}
         for paired in (p for p in data.get("paired", []) if p["task"] == task):
+            baseline = paired.get("baseline", "ars_e2e")  # files before the privileged arm
             per_seed = ", ".join(
-                f"{by['piars', s]['final_distance_m'] - by['ars_e2e', s]['final_distance_m']:+.3f}"
+                f"{by['piars', s]['final_distance_m'] - by[baseline, s]['final_distance_m']:+.3f}"
                 for s in paired["seeds"])
-            out += ["", f"PI-ARS minus ARS over seeds {paired['seeds']}: distance "
+            out += ["", f"PI-ARS minus {BASELINE_LABELS[baseline]} over seeds "
+                    f"{paired['seeds']}: distance "
                     f"{paired['distance_diff_mean']:+.3f} +- {paired['distance_diff_se']:.3f} m "
                     f"(s.e.; per seed {per_seed}), success rate "
                     f"{paired['success_diff_mean']:+.3f} +- {paired['success_diff_se']:.3f}."]
         out.append("")
     return "\n".join(out) + ("\n" if out else "")
 
+
+
+def paired_differences(runs: Sequence[Mapping[str, Any]], task: str) -> list[dict[str, Any]]:
+    """PI-ARS minus each baseline of `BASELINES`, seed by seed, on the final courses: mean and
+    standard error of the differences in distance and success rate, for every baseline that
+    ran on two or more of PI-ARS's seeds."""
+    by = {(r["algo"], r["seed"]): r for r in runs if r["task"] == task}
+    out = []
+    for baseline in BASELINES:
+        seeds = sorted(s for a, s in by if a == "piars" and (baseline, s) in by)
+        if len(seeds) < 2:
+            continue
+        diff_d = [by["piars", s]["final_distance_m"] - by[baseline, s]["final_distance_m"]
+                  for s in seeds]
+        diff_s = [by["piars", s]["final_success_rate"] - by[baseline, s]["final_success_rate"]
+                  for s in seeds]
+        (dm, dse), (sm, sse) = mean_stderr_scalar(diff_d), mean_stderr_scalar(diff_s)
+        out.append({"task": task, "baseline": baseline, "distance_diff_mean": dm,
+                    "distance_diff_se": dse, "success_diff_mean": sm, "success_diff_se": sse,
+                    "seeds": seeds})
+    return out
 
 
 def best_run(data: Mapping[str, Any], task: str, algo: str = "piars") -> dict[str, Any]:

@@ -30,6 +30,7 @@ import numpy as np
 import yaml
 from matplotlib.figure import Figure
 
+from piars.envs.height_scan import scanned_task_id
 from piars.errors import ConfigError
 from piars.experiment.logger import read_metrics
 from piars.experiment.stats import mean_stderr
@@ -76,6 +77,8 @@ def read_run_curve(run_dir: Path, group_by: str = "algo") -> RunCurve:
     group = _config_field(config, group_by)
     env = config.get("env") if isinstance(config, dict) else None
     task = str(env.get("id", "?")) if isinstance(env, dict) else "?"
+    if (courses := scanned_task_id(task)) is not None:  # the privileged reference: same courses
+        task, group = courses, f"{group} (height scan)"
     rows = [r for r in read_metrics(metrics_path)
             if math.isfinite(r.get("eval_return_mean", math.nan))]
     if not rows:

@@ -7,8 +7,10 @@ the rescale is the identity, but any per-dimension bounds work.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
+import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
@@ -58,3 +60,24 @@ class PolicyHead(nn.Module):
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         squashed = torch.tanh(self.mlp(features))  # in [-1, 1]
         return rescale_action(squashed, self.action_low, self.action_high)
+
+
+def make_head_policy(observation_space: gym.spaces.Box, action_space: gym.spaces.Box,
+                     generator: torch.Generator, hidden: Sequence[int] = (64, 32)) -> PolicyHead:
+    """``policy.name=head``: the head alone on a flat observation (no encoder), initialised as
+    the paper's network's head is (`piars.nets.policy.init_policy_parameters`, ``scaled``):
+    LeCun-uniform weights, zero biases, a zero output layer. The privileged height-scan
+    reference searches it (`piars.envs.height_scan`)."""
+    if not isinstance(observation_space, gym.spaces.Box) or len(observation_space.shape) != 1:
+        raise ConfigError(f"policy.name=head needs a flat Box observation, got "
+                          f"{observation_space}")
+    head = PolicyHead(int(observation_space.shape[0]), action_space.low, action_space.high,
+                      hidden=tuple(int(h) for h in hidden))
+    with torch.no_grad():
+        for layer in head.mlp:
+            if isinstance(layer, nn.Linear):
+                bound = math.sqrt(3.0 / layer.weight.shape[1])
+                layer.weight.uniform_(-bound, bound, generator=generator)
+                layer.bias.zero_()
+        head.mlp[-1].weight.zero_()
+    return head

@@ -66,6 +66,7 @@ def make_linear_policy(obs_space: gym.Space, action_space: gym.Space,
 POLICIES: dict[str, PolicyFactory | str] = {
     "linear": make_linear_policy,
     "visual": make_visual_policy,  # the paper's phi + head
+    "head": "piars.nets.head:make_head_policy",  # the head alone, on a flat observation
 }
 
 
