@@ -41,11 +41,10 @@ from piars.runtime.threads import limit_threads
 
 limit_threads()
 
-import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 from piars.config import read_yaml  # noqa: E402
-from piars.envs import POLICY_DT_S, registered_camera_layout  # noqa: E402
+from piars.envs import POLICY_DT_S, default_episode_steps, registered_camera_layout  # noqa: E402
 from piars.envs.oracle import SensorLimitedOracle, SteppingStoneOracle  # noqa: E402
 from piars.envs.sensors.cameras import default_cameras  # noqa: E402
 from piars.experiment.campaign import (  # noqa: E402
@@ -96,7 +95,7 @@ def check_disjoint(args: argparse.Namespace, training_episodes: int) -> None:
 
 def horizon_steps(env_id: str) -> int:
     """The task's full time limit in policy steps (its registered max_episode_steps)."""
-    return int(gym.spec(env_id).max_episode_steps)
+    return int(default_episode_steps(env_id))
 
 
 def run_policy(env_id: str, policy: str, seeds: list[int], engine: str) -> dict:

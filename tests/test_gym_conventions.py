@@ -47,13 +47,39 @@ def test_out_of_bound_actions_are_clipped_and_the_strict_flag_refuses_them():
 def test_registered_horizon_is_the_task_time_limit():
     dt_s = LocomotionEnvConfig().policy_dt_s
     assert envs.POLICY_DT_S == dt_s
-    for env_id, (entry_point, time_limit_s, _) in envs._ENVIRONMENTS.items():
+    for env_id, (entry_point, time_limit_s, kwargs) in envs._ENVIRONMENTS.items():
         module, _, name = entry_point.partition(":")
         factory = getattr(__import__(module, fromlist=[name]), name)
-        default = inspect.signature(factory).parameters["time_limit_s"].default
-        assert default == time_limit_s, env_id
-        spec = gym.spec(env_id)
-        assert spec.max_episode_steps == round(time_limit_s / dt_s) > 0, env_id
+        if "task" in kwargs:  # a height-scan reference: the time limit is its course's
+            factory = __import__(module, fromlist=["x"]).task_versions
+            assert envs._ENVIRONMENTS[factory(kwargs["task"])[-1]][1] == time_limit_s, env_id
+        else:
+            default = inspect.signature(factory).parameters["time_limit_s"].default
+            assert default == time_limit_s, env_id
+        assert envs.default_episode_steps(env_id) == round(time_limit_s / dt_s) > 0, env_id
+        env = gym.make(env_id, disable_env_checker=True)
+        try:
+            assert env.spec.max_episode_steps == envs.default_episode_steps(env_id), env_id
+        finally:
+            env.close()
+
+
+def test_the_spec_horizon_follows_a_time_limit_given_to_gym_make():
+    """A bare gym.make(id, time_limit_s=T) (no piars config in between): the spec's horizon
+    is the episode's, and the episode ends there."""
+    env = gym.make("piars/FlatGround-v0", time_limit_s=0.5, randomize_dynamics=False)
+    longer = gym.make("piars/FlatGround-v0", time_limit_s=50.0)
+    try:
+        assert env.spec.max_episode_steps == 10 and longer.spec.max_episode_steps == 1000
+        env.reset(seed=0)
+        steps, done = 0, False
+        while not done:
+            _, _, terminated, truncated, info = env.step(np.zeros(20, np.float32))
+            steps, done = steps + 1, terminated or truncated
+        assert (steps, truncated, info["termination_reason"]) == (10, True, "time_limit")
+    finally:
+        env.close()
+        longer.close()
 
 
 def test_time_limit_wrapper_and_the_env_truncate_on_the_same_step():

@@ -101,7 +101,6 @@ def _reward_and_success(env: LocomotionEnv) -> tuple[str, str]:
 
 
 def _task_table(env_id: str) -> list[str]:
-    spec = gym.spec(env_id)
     env = gym.make(env_id, disable_env_checker=True).unwrapped
     try:
         reward, success = _reward_and_success(env)
@@ -109,7 +108,7 @@ def _task_table(env_id: str) -> list[str]:
         lines = [f"### `{env_id}`", "",
                  (f"Camera layout `{layout}`. " if layout else "")
                  + f"Episode: {env.config.time_limit_s:g} s = `max_episode_steps` "
-                 f"{spec.max_episode_steps} steps of {env.config.policy_dt_s:g} s. "
+                 f"{registry.default_episode_steps(env_id)} steps of {env.config.policy_dt_s:g} s. "
                  f"Reward: {reward}. Success: {success}.", "",
                  "| observation key | shape | dtype | bounds | unit, meaning |",
                  "|---|---|---|---|---|"]
@@ -177,7 +176,8 @@ def markdown() -> str:
         "obs, reward, terminated, truncated, info = env.step(env.action_space.sample())",
         "```",
         "",
-        "Keyword arguments of `gym.make` for every id: `time_limit_s` (episode length),",
+        "Keyword arguments of `gym.make` for every id: `time_limit_s` (episode length; "
+        "`env.spec.max_episode_steps` follows it),",
         "`randomize_dynamics` (default True: mass, friction, motor strength, latency, sensor",
         "noise drawn per episode), `render_mode` (None or `\"rgb_array\"`; `\"human\"` raises:",
         "the simulator runs headless), `strict_actions` (default False, see Actions),",

@@ -20,7 +20,8 @@ from typing import Any, Literal
 import gymnasium as gym
 from gymnasium.envs.registration import load_env_creator
 
-from piars.envs import POLICY_DT_S
+from piars.envs import TimedEntryPoint, default_episode_steps
+from piars.envs import max_episode_steps as steps_of_time_limit
 from piars.envs.physics import ENGINES
 from piars.errors import ConfigError
 
@@ -36,6 +37,8 @@ TIME_LIMIT_KEY = "time_limit_s"
 def _entry_point(env_id: str) -> Callable[..., Any] | None:
     spec = gym.spec(env_id)
     entry = spec.entry_point
+    if isinstance(entry, TimedEntryPoint):  # a piars id: its factory's signature
+        entry = entry.factory
     if entry is None:
         return None
     try:
@@ -163,8 +166,7 @@ def episode_steps(env_id: str, kwargs: Mapping[str, Any],
     time_limit_s = kwargs.get(TIME_LIMIT_KEY)
     if not env_id.startswith("piars/") or not isinstance(time_limit_s, int | float):
         return max_episode_steps
-    # The env truncates at the first policy step whose time reaches the limit (within 1e-9 s).
-    steps = max(1, math.ceil(time_limit_s / POLICY_DT_S - 1e-6))
+    steps = steps_of_time_limit(time_limit_s)
     if max_episode_steps is None:
-        max_episode_steps = gym.spec(env_id).max_episode_steps
+        max_episode_steps = default_episode_steps(env_id)
     return steps if max_episode_steps is None else min(max_episode_steps, steps)

@@ -1,16 +1,23 @@
 """Gymnasium registration of the piars environments.
 
-Entry points are strings, so that ``import piars`` stays cheap: PyBullet is imported only
-when an environment is made.
+Entry points load their factories lazily, so that ``import piars`` stays cheap: PyBullet is
+imported only when an environment is made.
 
-Each id's ``max_episode_steps`` is its task's default time limit in policy steps, so the
-``TimeLimit`` wrapper and ``env.spec`` agree with the episode the environment itself truncates
-(``info["termination_reason"] == "time_limit"``). ``gym.make(id, max_episode_steps=N)`` gives a
-shorter horizon (``TimeLimit`` truncates then); ``tests/test_tasks.py`` checks the table against
-the factories' defaults.
+Each id's episode length is its task's time limit: the entry point (`TimedEntryPoint`) puts
+Gymnasium's ``TimeLimit`` at ``time_limit_s / dt`` steps on the env it makes, so that
+``env.spec.max_episode_steps`` and the episode the environment itself truncates
+(``info["termination_reason"] == "time_limit"``) agree, for the default time limit and for a
+``time_limit_s`` passed to ``gym.make``. The ids register ``max_episode_steps=None`` for that
+(``gym.make``'s own ``TimeLimit`` would keep the registry's value whatever the time limit);
+`default_episode_steps` gives an id's default length. ``gym.make(id, max_episode_steps=N)``
+adds a shorter horizon on top (``TimeLimit`` truncates then); ``tests/test_gym_conventions.py``
+checks the table against the factories' defaults.
 """
 
 from __future__ import annotations
+
+import math
+from typing import Any
 
 import gymnasium as gym
 
@@ -66,15 +73,42 @@ def task_versions(task: str) -> list[str]:
 
 
 def max_episode_steps(time_limit_s: float) -> int:
-    """Policy steps in an episode of ``time_limit_s`` seconds."""
-    return int(round(time_limit_s / POLICY_DT_S))
+    """Policy steps in an episode of ``time_limit_s`` seconds: the env truncates at the first
+    policy step whose time reaches the limit (within 1e-9 s)."""
+    return max(1, math.ceil(time_limit_s / POLICY_DT_S - 1e-6))
+
+
+def default_episode_steps(env_id: str) -> int | None:
+    """The episode length of an id at its default time limit (policy steps); for ids that are
+    not piars's, the registry's ``max_episode_steps``."""
+    if env_id in _ENVIRONMENTS:
+        return max_episode_steps(_ENVIRONMENTS[env_id][1])
+    return gym.spec(env_id).max_episode_steps
+
+
+class TimedEntryPoint:
+    """A piars id's entry point: its factory (``"module:function"``, imported at the first
+    make), then ``TimeLimit`` at the made env's own episode length."""
+
+    def __init__(self, factory: str) -> None:
+        self.factory = factory
+
+    def __call__(self, **kwargs: Any) -> gym.Env:
+        from gymnasium.envs.registration import load_env_creator
+        from gymnasium.wrappers import TimeLimit
+
+        env = load_env_creator(self.factory)(**kwargs)
+        return TimeLimit(env, max_episode_steps(env.unwrapped.config.time_limit_s))
+
+    def __repr__(self) -> str:
+        return f"TimedEntryPoint({self.factory!r})"
 
 
 def _register_all() -> None:
-    for env_id, (entry_point, time_limit_s, kwargs) in _ENVIRONMENTS.items():
+    for env_id, (entry_point, _, kwargs) in _ENVIRONMENTS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry_point,
-                         max_episode_steps=max_episode_steps(time_limit_s), kwargs=kwargs)
+            gym.register(id=env_id, entry_point=TimedEntryPoint(entry_point),
+                         max_episode_steps=None, kwargs=kwargs)
 
 
 _register_all()

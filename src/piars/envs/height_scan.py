@@ -108,6 +108,6 @@ def make_height_scan_reference(task: str, scan_start_m: float = -0.3, scan_end_m
         raise ConfigError("height scan: env.kwargs.cameras is not allowed (the reference sees "
                           "the terrain, not the cameras)")
     spec = gym.spec(task_versions(task)[-1])
-    factory = load_env_creator(spec.entry_point)
+    factory = load_env_creator(spec.entry_point.factory)  # the task's, without its TimeLimit
     inner = factory(**{**(spec.kwargs or {}), **task_kwargs, "cameras": False})
     return HeightScanObservation(inner, scan_start_m, scan_end_m, points_per_line)
