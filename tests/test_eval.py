@@ -189,3 +189,23 @@ def test_render_refuses_a_video_format_it_cannot_write_before_filming(trained_ru
     assert not (tmp_path / "x.webm").exists()
     assert main(["render", str(run_dir), "--episodes", "0"]) == 2
     assert "--episodes" in capsys.readouterr().err
+
+
+def test_a_policy_on_its_own_older_version_is_evaluated_without_gymnasiums_warning(
+        tmp_path):
+    import warnings
+
+    import gymnasium as gym
+
+    cfg = load_config("piars_tiny", overrides=[
+        "env.id=piars/EasySteppingStones-v0", "env.kwargs.time_limit_s=0.1",
+        "env.max_episode_steps=2", "eval.episodes=1"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # training on -v0 is warned of
+        with Runner(cfg, tmp_path / "run") as runner:
+            runner.train()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        evaluate_run(tmp_path / "run", episodes=1, write=False)  # its own version: silent
+    with pytest.warns(DeprecationWarning, match="is out of date"):  # a user's own make: warned
+        gym.make("piars/EasySteppingStones-v0", cameras=False).close()

@@ -31,11 +31,10 @@ from piars.envs import registered_camera_layout
 from piars.errors import ConfigError
 from piars.experiment.checkpoint import atomic_write_text
 from piars.experiment.pretrained import resolve_run_dir
-from piars.experiment.run_folder import TrainedPolicy, load_trained_policy
+from piars.experiment.run_folder import TrainedPolicy, load_trained_policy, make_policy_env
 from piars.nets.policy import observation_shapes
 from piars.runtime.episodes import run_episode
 from piars.runtime.noise import derive_seed
-from piars.runtime.rollout import make_env
 
 # Seed stream of the evaluation episodes; far from the trainers' streams so they never collide.
 STREAM_EVAL_CLI = 301
@@ -175,7 +174,7 @@ def evaluate_run(run_dir: Path | str, task: str | None = None, episodes: int = 1
         check_env_id(task)
     trained = load_trained_policy(run_dir)
     env_id, kwargs, max_steps = task_env_args(trained, task, time_limit_s)
-    env = make_env(env_id, kwargs, max_steps)
+    env = make_policy_env(env_id, kwargs, max_steps, trained.env_id)
     t0 = time.perf_counter()
     try:
         check_compatible(trained, env, env_id)

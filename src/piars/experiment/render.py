@@ -38,9 +38,8 @@ from piars.envs.rendering import (  # noqa: F401  (re-exported for callers of th
 from piars.errors import ConfigError
 from piars.experiment.evaluate import check_compatible, task_env_args
 from piars.experiment.pretrained import resolve_run_dir
-from piars.experiment.run_folder import load_trained_policy
+from piars.experiment.run_folder import load_trained_policy, make_policy_env
 from piars.experiment.video import check_video_path, write_video
-from piars.runtime.rollout import make_env
 
 
 def commanded_footholds_world(env: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -85,7 +84,7 @@ def render_run(run_dir: Path | str, out: Path | str | None = None, seconds: floa
     trained = load_trained_policy(run_dir)
     env_id, kwargs, max_steps = task_env_args(
         trained, task, seconds + 1.0 if (task or trained.env_id).startswith("piars/") else None)
-    env = make_env(env_id, kwargs, max_steps)
+    env = make_policy_env(env_id, kwargs, max_steps, trained.env_id)
     frames: list[np.ndarray] = []
     try:
         check_compatible(trained, env, env_id)

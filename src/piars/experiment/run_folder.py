@@ -7,10 +7,13 @@ one), rebuilds the network, and returns it with the ARS engine's frozen observat
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
@@ -112,6 +115,18 @@ class TrainedPolicy:
         return self.config.env.id
 
 
+def make_policy_env(env_id: str, kwargs: Mapping[str, Any], max_episode_steps: int | None,
+                    trained_env_id: str) -> gym.Env:
+    """`make_env` for a trained policy. On the id it was trained on, Gymnasium's "is out of
+    date" warning for an older version (-v0: the first camera layout) is silenced: that
+    version is the policy's own, and a newer one would give it other images."""
+    with warnings.catch_warnings():
+        if env_id == trained_env_id:
+            warnings.filterwarnings("ignore", message=".*is out of date",
+                                    category=DeprecationWarning)
+        return make_env(env_id, kwargs, max_episode_steps)
+
+
 def load_trained_policy(run_dir: Path | str, checkpoint: Path | str | None = None
                         ) -> TrainedPolicy:
     """The policy of the latest checkpoint in ``RUN_DIR/checkpoints`` (or of ``checkpoint``)."""
@@ -128,7 +143,7 @@ def load_trained_policy(run_dir: Path | str, checkpoint: Path | str | None = Non
     if "policy" not in state:
         raise CheckpointError(f"checkpoint {str(checkpoint)!r}: algo={cfg.algo} keeps no "
                               "searched policy (allowed: ars, ars_e2e, piars)")
-    probe = make_env(cfg.env.id, cfg.env.kwargs, cfg.env.max_episode_steps)
+    probe = make_policy_env(cfg.env.id, cfg.env.kwargs, cfg.env.max_episode_steps, cfg.env.id)
     try:
         observation_space, action_space = probe.observation_space, probe.action_space
         base = probe.unwrapped
