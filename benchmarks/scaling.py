@@ -118,12 +118,20 @@ def perturbation_memory() -> None:
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     explicit = directions * dim * 4
+    top = directions // 2  # the paper's top 512 of 1024: the directions one update sums
+    seconds = []
+    for _ in range(3):
+        start = time.perf_counter()
+        table.weighted_sum(weights[:top], offsets[:top], dim)
+        seconds.append(time.perf_counter() - start)
     print(f"   noise table, once per process:      {table.noise.nbytes / 2**20:8.1f} MiB")
     print(f"   directions as sent (int64 offsets): {offsets.nbytes / 2**10:8.1f} KiB")
     print(f"   peak extra memory of the update:    {peak / 2**20:8.1f} MiB "
           f"(result {grad.nbytes / 2**20:.1f} MiB included)")
     print(f"   one perturbed theta in a worker:    {dim * 8 / 2**20:8.1f} MiB (float64)")
-    print(f"   explicit 1024 x 600k float32:       {explicit / 2**20:8.1f} MiB", flush=True)
+    print(f"   explicit 1024 x 600k float32:       {explicit / 2**20:8.1f} MiB")
+    print(f"   the update's weighted sum, {top} x {dim // 1000}k: {min(seconds):8.2f} s "
+          f"(fastest of 3; load average {os.getloadavg()[0]:.1f})", flush=True)
 
 
 def _rss_over_iterations(iterations: int, run_dir: Path | None) -> tuple[list, float]:
