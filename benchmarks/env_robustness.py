@@ -24,16 +24,18 @@ limit_threads()
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-import piars  # noqa: E402, F401  (registers the environments)
+from piars.envs import task_versions  # noqa: E402  (and registers the environments)
 
-TASK_IDS = ["piars/UnevenSteppingStones-v0", "piars/EasySteppingStones-v0",
-            "piars/FourStoneCourse-v0", "piars/QuincuncialPiles-v0",
-            "piars/MovingPlatforms-v0", "piars/IndoorNavigation-v0"]
+# The newest version of every task, and the privileged height-scan references.
+TASK_IDS = [task_versions(task)[-1] for task in (
+    "UnevenSteppingStones", "EasySteppingStones", "FourStoneCourse", "QuincuncialPiles",
+    "MovingPlatforms", "IndoorNavigation")] + sorted(k for k in gym.registry if "HeightScan" in k)
 
 
 def check(env_id: str, policy_name: str, episodes: int, seed: int,
           engine: str = "mujoco") -> tuple[dict, int]:
-    env = gym.make(env_id, engine=engine).unwrapped
+    # the id's own wrappers (a height scan's observation, the time limit the env also keeps)
+    env = gym.make(env_id, engine=engine, disable_env_checker=True, max_episode_steps=-1)
     rng = np.random.default_rng(seed)
     if policy_name == "random":
         def policy():
@@ -48,8 +50,8 @@ def check(env_id: str, policy_name: str, episodes: int, seed: int,
             obs, _ = env.reset(seed=seed + episode)
             while True:
                 obs, reward, terminated, truncated, info = env.step(policy())
-                if not all(np.isfinite(v).all() for v in obs.values()) or not math.isfinite(
-                        reward):
+                values = obs.values() if isinstance(obs, dict) else (obs,)
+                if not all(np.isfinite(v).all() for v in values) or not math.isfinite(reward):
                     failures += 1
                     reasons["NON-FINITE OBSERVATION OR REWARD"] += 1
                     break

@@ -55,13 +55,13 @@ def run(config: LocomotionEnvConfig, action, seconds, push=None, seed=0,
     env.reset(seed=seed)
     start = env.robot_state()
     states = []
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.thread_time()
     while True:
         _, _, terminated, truncated, info = env.step(action)
         states.append(env.robot_state())
         if terminated or truncated:
             break
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.thread_time() - cpu0
     env.close()
     late = states[len(states) // 3:]
     t = np.array([s.time_s for s in late])
@@ -74,7 +74,7 @@ def run(config: LocomotionEnvConfig, action, seconds, push=None, seed=0,
         yaw_rate=float(np.polyfit(t, yaw, 1)[0]) if len(t) > 2 else float("nan"),
         max_roll=max(abs(s.rpy_rad[0]) for s in states),
         yaw_drift=abs((end.yaw_rad - start.yaw_rad + np.pi) % (2 * np.pi) - np.pi),
-        wall_s=wall)
+        wall_s=wall, cpu_s=cpu)
 
 
 def main() -> None:
@@ -131,7 +131,7 @@ def main() -> None:
         r = run(config, action, seconds, push, engine=args.engine)
         print(f"{name:18s} {r['reason']:10s} speed {r['speed']:6.3f}  pitch {r['pitch']:6.3f}  "
               f"yaw rate {r['yaw_rate']:6.3f}  max |roll| {r['max_roll']:.3f}  "
-              f"wall {r['wall_s']:.1f} s", flush=True)
+              f"wall {r['wall_s']:.1f} s  cpu {r['cpu_s']:.1f} s", flush=True)
 
 
 if __name__ == "__main__":

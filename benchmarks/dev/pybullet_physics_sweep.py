@@ -2,9 +2,10 @@
 
 For each combination of self-collision, solver iterations and friction cone, a flat-ground
 environment on PyBullet walks 1 s at action 0 (so that the feet are in their walking
-contacts), then ``stepSimulation`` alone is timed in bursts of ``--burst`` steps. Bursts of
-all settings are interleaved, ``--rounds`` rounds, and the fastest burst of each setting is
-reported, so that a shared machine's load hits every setting alike; compare the rows as
+contacts), then ``stepSimulation`` alone is timed in bursts of ``--burst`` steps, in thread CPU
+time (so time spent descheduled on a shared machine does not count). Bursts of all settings
+are interleaved, ``--rounds`` rounds, and the fastest burst of each setting is reported, so
+that what load remains (caches, frequency) hits every setting alike; compare the rows as
 ratios within one run.
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/dev/pybullet_physics_sweep.py
@@ -56,13 +57,13 @@ def main() -> int:
     for _ in range(args.rounds):
         for k, env in enumerate(envs):
             client = env.world.client
-            start = time.perf_counter()
+            start = time.thread_time()
             for _ in range(args.burst):
                 pybullet.stepSimulation(physicsClientId=client)
-            best[k] = min(best[k], time.perf_counter() - start)
+            best[k] = min(best[k], time.thread_time() - start)
     print(f"load average {os.getloadavg()[0]:.1f}; fastest of {args.rounds} bursts of "
-          f"{args.burst} steps per setting")
-    print("| self-collision | solver iterations | cone friction | steps/s |")
+          f"{args.burst} steps per setting, thread CPU time")
+    print("| self-collision | solver iterations | cone friction | steps per CPU s |")
     print("|---|---|---|---|")
     for s, seconds in zip(settings, best, strict=True):
         chosen = " (chosen)" if s == replace(CHOSEN, friction_cone="pyramid") else ""
