@@ -8,7 +8,7 @@ Loads the run's latest checkpoint (its policy and the ARS engine's observation s
 rolls its policy out on the run's task for ``--steps`` policy steps (fresh seeds), and prints
 per observation key the largest |(obs - mean) / std| under two std rules:
 - ``tiny_std_as_1``: a std below 1e-8 taken as 1, no floor otherwise (the rule the ARS engine
-  had before `piars.moments.NORMALIZER_MIN_STD`);
+  had before `piars.normalization.NORMALIZER_MIN_STD`, `floored_std` with min_std None);
 - ``floored``: std floored at ``NORMALIZER_MIN_STD`` (the rule of every normaliser now), before
   the clip at ``NORMALIZER_CLIP``, with the share of entries the clip cuts.
 """
@@ -25,9 +25,13 @@ import numpy as np  # noqa: E402
 
 from piars.experiment.checkpoint import load_checkpoint  # noqa: E402
 from piars.experiment.run_folder import load_trained_policy  # noqa: E402
-from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD  # noqa: E402
+from piars.normalization import (  # noqa: E402
+    NORMALIZER_CLIP,
+    NORMALIZER_MIN_STD,
+    ObservationNormalizer,
+    floored_std,
+)
 from piars.runtime.noise import derive_seed  # noqa: E402
-from piars.runtime.normalizer import ObservationNormalizer  # noqa: E402
 from piars.runtime.rollout import make_env  # noqa: E402
 
 
@@ -59,8 +63,8 @@ def main() -> None:
                 value = np.asarray(obs[key] if key else obs, dtype=np.float64)
                 deviation = np.abs(value - mean[key])
                 std = raw_std[key]
-                old = deviation / np.where(std < 1e-8, 1.0, std)
-                floored = deviation / np.maximum(std, NORMALIZER_MIN_STD)
+                old = deviation / floored_std(std, None)
+                floored = deviation / floored_std(std, NORMALIZER_MIN_STD)
                 entry = largest[key]
                 entry[0] = max(entry[0], float(old.max()))
                 entry[1] = max(entry[1], float(floored.max()))

@@ -66,7 +66,7 @@ def _graph() -> tuple[dict[str, set[str]], dict[tuple[str, str], str]]:
 # __init__ registers the environments) sits above them all and is left out.
 LAYERS: list[set[str]] = [
     {"piars.errors", "piars.moments"},
-    {"piars.plugins", "piars.extras"},
+    {"piars.plugins", "piars.extras", "piars.normalization"},
     {"piars.algorithm_registry"},           # names the algorithms' code, imports none of it
     {"piars.envs", "piars.nets"},           # the simulator and the networks, independent
     {"piars.env_kwargs"},                   # a config's env.kwargs against the env's factory

@@ -8,8 +8,8 @@ import torch
 from piars.algos.pi import RewardMoments
 from piars.moments import Moments
 from piars.nets.encoder import ObservationNormalizer as EncoderNormalizer
-from piars.runtime.normalizer import FLAT_KEY
-from piars.runtime.normalizer import ObservationNormalizer as ARSNormalizer
+from piars.normalization import FLAT_KEY
+from piars.normalization import ObservationNormalizer as ARSNormalizer
 
 
 def _batches(rng: np.random.Generator) -> list[np.ndarray]:

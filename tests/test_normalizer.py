@@ -4,9 +4,11 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD, Moments
-from piars.runtime.normalizer import (
+from piars.moments import Moments
+from piars.normalization import (
     FLAT_KEY,
+    NORMALIZER_CLIP,
+    NORMALIZER_MIN_STD,
     MomentsCollector,
     ObservationNormalizer,
 )
@@ -109,8 +111,8 @@ def test_clip_and_state_round_trip():
 def test_the_encoder_keeps_the_legacy_rule_by_the_same_function():
     import torch
 
-    from piars.moments import floored_std
     from piars.nets.encoder import ObservationNormalizer as EncoderNormalizer
+    from piars.normalization import floored_std
 
     std = np.array([0.0, 5e-9, 1e-3, 2.0])
     assert np.array_equal(floored_std(std, None), [1.0, 1.0, 1e-3, 2.0])

@@ -25,7 +25,7 @@ import piars.envs  # noqa: F401  (registers the piars environment ids that check
 from piars.algorithm_registry import ALGORITHMS, algorithm_sections, ignored_sections
 from piars.env_kwargs import check_env_kwargs
 from piars.errors import ConfigError
-from piars.moments import NORMALIZER_CLIP
+from piars.normalization import NORMALIZER_CLIP
 from piars.runtime.policies import POLICIES
 
 VARIANTS = ("V1", "V1-t", "V2", "V2-t")

@@ -1,10 +1,10 @@
 """Running count, mean and variance that merge exactly (Chan et al.'s parallel formula).
 
-The one implementation behind every running statistic in piars: the ARS observation normaliser
-(`piars.runtime.normalizer`), the encoder's own normalisation (`piars.nets.encoder`) and the
-reward normalisation of the PI losses (`piars.algos.pi`). One variance convention for all: the
-sample variance, m2 / (n - 1), as reference ARS (Mania et al., 2018) uses; below two samples
-the variance is 1, so a single sample neither divides by zero nor blows a feature up.
+The one implementation behind every running statistic in piars: the observation normaliser
+(`piars.normalization`, of the ARS engine and of the networks that normalise their own input)
+and the reward normalisation of the PI losses (`piars.algos.pi`). One variance convention for
+all: the sample variance, m2 / (n - 1), as reference ARS (Mania et al., 2018) uses; below two
+samples the variance is 1, so a single sample neither divides by zero nor blows a feature up.
 Merging in a fixed order gives the same figures however the samples were split.
 """
 
@@ -13,29 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-# The rule of every observation normaliser (the ARS engine's, `piars.runtime.normalizer`, and
-# the encoder's, `piars.nets.encoder`): x -> clip((x - mean) / max(std, MIN_STD), +-CLIP).
-# The floor keeps a feature that barely varied in the statistics (a depth pixel that always
-# saw the same stone top, a contact flag that never changed) from being multiplied by up to
-# 1/std when it does change: 1 cm, 0.01 rad or 0.01 of an action unit is below any change
-# that matters to the policy. The clip bounds what is left; `benchmarks/normalizer_range.py`
-# measures how often it binds (docs/NETWORKS.md).
-NORMALIZER_MIN_STD = 1e-2
-NORMALIZER_CLIP = 10.0
-
-# The rule of checkpoints written before NORMALIZER_MIN_STD (their normaliser state has no
-# "min_std"): a std below this was taken as 1, any other used as it was, nothing clipped. Such
-# policies keep the rule they were trained with (the policy shipped from the first campaign).
-LEGACY_TINY_STD = 1e-8
-
-
-def floored_std(std: np.ndarray, min_std: float | None) -> np.ndarray:
-    """The one min-std rule of every observation normaliser: ``max(std, min_std)``; with
-    ``min_std`` None the legacy rule (a std below `LEGACY_TINY_STD` taken as 1)."""
-    if min_std is None:
-        return np.where(std < LEGACY_TINY_STD, 1.0, std)
-    return np.maximum(std, min_std)
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """Augmented Random Search (Mania, Guy and Recht 2018): the update step `ars_update`, optimisers.
 
 V1 and V2 use every direction, V1-t and V2-t the top b by max(R+, R-); V2 and V2-t normalise
-observations (that lives in the rollouts, see piars.runtime.normalizer). Every variant divides the
+observations (that lives in the rollouts, see piars.normalization). Every variant divides the
 step by the standard deviation sigma_R of the 2b returns it uses:
 
     theta <- theta + alpha / (b * sigma_R) * sum_k (R+_k - R-_k) delta_k

@@ -32,6 +32,7 @@ from piars.algos.ars import (
 from piars.algos.interface import EvalEpisode
 from piars.config import Config, resolve_top_directions
 from piars.errors import ConfigError
+from piars.normalization import ObservationNormalizer
 from piars.runtime.backends import Backend, make_backend
 from piars.runtime.noise import (
     STREAM_DIRECTIONS,
@@ -42,7 +43,6 @@ from piars.runtime.noise import (
     shared_noise_table,
     stream_rng,
 )
-from piars.runtime.normalizer import ObservationNormalizer
 from piars.runtime.policies import FlatParameters, load_policy_state, policy_state
 from piars.runtime.rollout import Broadcast, RolloutResult, RolloutSpec, WorkerSpec
 

@@ -22,7 +22,7 @@ from piars.config import Config, parse_config, read_yaml
 from piars.errors import CheckpointError, ConfigError
 from piars.experiment.checkpoint import list_checkpoints, load_checkpoint
 from piars.nets.policy import make_visual_policy
-from piars.runtime.normalizer import NormalizerSnapshot, ObservationNormalizer
+from piars.normalization import NormalizerSnapshot, ObservationNormalizer
 from piars.runtime.policies import actor_for, load_policy_state, make_policy
 from piars.runtime.rollout import make_env
 

@@ -21,8 +21,9 @@ import torch
 from torch import nn
 
 from piars.errors import ConfigError
-from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD, Moments, floored_std
+from piars.moments import Moments
 from piars.nets.tensors import as_float_tensor
+from piars.normalization import NORMALIZER_CLIP, NORMALIZER_MIN_STD, floored_std
 
 PROPRIO_KEY = "proprio"
 GOAL_KEY = "goal"
@@ -91,9 +92,9 @@ class ObservationNormalizer(nn.Module):
     so they are frozen while a policy rolls out. Elements whose standard deviation is below
     ``min_std`` (constant pixels, for example) are divided by ``min_std`` rather than blown up;
     normalised values are clipped to ``[-clip, clip]`` (no clipping when ``clip`` is None). The
-    floor is the one rule of every normaliser, `piars.moments.floored_std` (``min_std`` None:
-    the legacy rule), shared with the ARS engine's numpy normaliser
-    (`piars.runtime.normalizer`, which says why it is a class of its own).
+    floor is the one rule of every normaliser, `piars.normalization.floored_std` (``min_std``
+    None: the legacy rule), shared with the ARS engine's numpy normaliser
+    (`piars.normalization.ObservationNormalizer`).
     Before the first update the normaliser is the identity (mean 0, variance 1).
     """
 
@@ -120,7 +121,7 @@ class ObservationNormalizer(nn.Module):
         return tuple(self.shapes)
 
     def std(self, key: str) -> torch.Tensor:
-        """The std this key is divided by: the one rule, `piars.moments.floored_std`."""
+        """The std this key is divided by: the one rule, `piars.normalization.floored_std`."""
         return torch.from_numpy(floored_std(self.stats[key].var.sqrt().numpy(), self.min_std))
 
     def normalize(self, key: str, value: torch.Tensor) -> torch.Tensor:

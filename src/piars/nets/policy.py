@@ -20,7 +20,6 @@ import torch
 from torch import nn
 
 from piars.errors import ConfigError
-from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD
 from piars.nets.encoder import (
     GOAL_KEY,
     PROPRIO_KEY,
@@ -33,6 +32,7 @@ from piars.nets.encoder import (
 )
 from piars.nets.head import PolicyHead
 from piars.nets.tensors import as_float_tensor
+from piars.normalization import NORMALIZER_CLIP, NORMALIZER_MIN_STD
 
 # Names of the parameter subsets that ARS can search.
 SEARCH_SUBSETS = ("head", "all")
@@ -145,7 +145,7 @@ class VisualPolicy(nn.Module):
                 normalizer.set_statistics(key, mean[key], std[key])
         normalizer.clip = clip
         # The snapshot's std is already floored, by the rule its statistics were kept with
-        # (`piars.runtime.normalizer`; old checkpoints have their own): divide by it as it is.
+        # (`piars.normalization`; old checkpoints have their own): divide by it as it is.
         normalizer.min_std = 1e-12
         self.encoder.normalize = True
 

@@ -19,9 +19,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from piars.moments import NORMALIZER_CLIP, NORMALIZER_MIN_STD
 from piars.nets.encoder import PROPRIO_KEY, ObservationBatch, ObservationNormalizer
 from piars.nets.tensors import as_float_tensor
+from piars.normalization import NORMALIZER_CLIP, NORMALIZER_MIN_STD
 
 
 class IdentityEncoder(nn.Module):

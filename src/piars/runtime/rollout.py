@@ -19,9 +19,9 @@ import torch
 import piars.envs  # noqa: F401  (registers the piars environment ids in this process)
 from piars.env_kwargs import episode_steps
 from piars.moments import Moments
+from piars.normalization import MomentsCollector, NormalizerSnapshot
 from piars.runtime.episodes import episode_outcome
 from piars.runtime.noise import STREAM_INIT, derive_seed, shared_noise_table
-from piars.runtime.normalizer import MomentsCollector, NormalizerSnapshot
 from piars.runtime.policies import (
     FlatParameters,
     actor_for,
