@@ -6,6 +6,7 @@ import pytest
 from piars.config import load_config
 from piars.errors import ConfigError
 from piars.experiment.checkpoint import list_checkpoints, load_checkpoint
+from piars.experiment.pretrained import pretrained_run_dir
 from piars.experiment.runner import Runner, preflight
 from piars.runtime.policies import policy_state
 
@@ -70,3 +71,25 @@ def test_bad_init_from_fails_in_one_line_before_a_run_starts(source_run, tmp_pat
         runner.start()
     with pytest.raises(ConfigError, match="init_from is not supported by algo=sac"):
         preflight(load_config("sac_stones", overrides=[f"init_from={run_dir}"]))
+
+
+def test_a_run_of_an_earlier_piars_is_a_starting_point_too():
+    # the shipped policy's checkpoint is of an earlier piars: its network state has a var
+    # buffer per normaliser key, its normaliser no min_std (the legacy rule)
+    shipped = pretrained_run_dir("uneven_stepping_stones")
+    (_, checkpoint), = list_checkpoints(shipped / "checkpoints")
+    source = load_checkpoint(checkpoint)["state"]["algorithm"]
+    assert any(name.endswith(".var") for name in source["policy"])
+    cfg = load_config("piars_tiny", overrides=["env.id=piars/UnevenSteppingStones-v0",
+                                               f"init_from={shipped}"])
+    with Runner(cfg) as runner:
+        runner.start()
+        search = runner.algorithm.search
+        state = policy_state(search.policy)
+        assert set(state) == {name for name in source["policy"] if not name.endswith(".var")}
+        for name, value in state.items():
+            assert np.array_equal(value, source["policy"][name]), name
+        assert search.normalizer.min_std is None  # it goes on with the rule it was trained by
+        moments = search.normalizer.state_dict()["moments"]
+        for key, value in source["normalizer"]["moments"].items():
+            assert repr(moments[key]) == repr(value), key

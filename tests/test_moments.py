@@ -1,5 +1,6 @@
-"""One running-moments implementation and one variance convention (m2 / (n - 1)) behind the ARS
-observation normaliser, the encoder's normalisation and the PI reward normalisation."""
+"""One running-moments implementation and one variance convention (m2 / (n - 1)) behind the
+observation normaliser (the ARS engine's and the one a network holds in its buffers) and the PI
+reward normalisation."""
 
 import numpy as np
 import pytest
@@ -7,7 +8,7 @@ import torch
 
 from piars.algos.pi import RewardMoments
 from piars.moments import Moments
-from piars.nets.encoder import ObservationNormalizer as EncoderNormalizer
+from piars.nets.encoder import NormalizerBuffers as EncoderNormalizer
 from piars.normalization import FLAT_KEY
 from piars.normalization import ObservationNormalizer as ARSNormalizer
 

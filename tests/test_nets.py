@@ -6,10 +6,11 @@ import pytest
 import torch
 
 from piars.errors import ConfigError
-from piars.nets.encoder import CameraCNN, Encoder, ObservationNormalizer
+from piars.nets.encoder import CameraCNN, Encoder, NormalizerBuffers
 from piars.nets.head import PolicyHead
 from piars.nets.policy import VisualPolicyConfig as Cfg
 from piars.nets.policy import build_policy, make_visual_policy
+from piars.normalization import ObservationNormalizer
 
 H, W = 24, 32
 # Table I of the paper, per leg (x, y, z foothold) x 4, swing height x 4, CoM height, roll,
@@ -148,22 +149,22 @@ def test_flat_box_observation_is_proprio():
 def test_normalizer_merging_is_order_independent_and_normalises():
     rng = np.random.default_rng(3)
     data = rng.normal(2.0, 3.0, (1000, 5))
-    whole = ObservationNormalizer({"x": (5,)}, clip=None)
+    whole = NormalizerBuffers({"x": (5,)}, clip=None)
     whole.update({"x": data})
-    parts = ObservationNormalizer({"x": (5,)}, clip=None)
+    parts = NormalizerBuffers({"x": (5,)}, clip=None)
     for chunk in np.array_split(data, 7):
         parts.update({"x": chunk})
     torch.testing.assert_close(whole.stats["x"].mean, parts.stats["x"].mean)
-    torch.testing.assert_close(whole.stats["x"].var, parts.stats["x"].var)
+    torch.testing.assert_close(whole.stats["x"].m2, parts.stats["x"].m2)
     np.testing.assert_allclose(whole.stats["x"].mean.numpy(), data.mean(0), rtol=1e-10)
-    np.testing.assert_allclose(whole.stats["x"].var.numpy(), data.var(0, ddof=1), rtol=1e-10)
+    np.testing.assert_allclose(whole.std("x").numpy(), data.std(0, ddof=1), rtol=1e-10)
     out = whole.normalize("x", torch.as_tensor(data, dtype=torch.float32)).numpy()
     np.testing.assert_allclose(out.mean(0), 0.0, atol=1e-5)
     np.testing.assert_allclose(out.std(0, ddof=1), 1.0, atol=1e-4)
-    clipped = ObservationNormalizer({"x": (1,)}, clip=2.0)
+    clipped = NormalizerBuffers({"x": (1,)}, clip=2.0)
     assert float(clipped.normalize("x", torch.tensor([[100.0]]))) == 2.0
     # A constant element is divided by min_std, not by zero.
-    const = ObservationNormalizer({"x": (1,)}, clip=None, min_std=0.5)
+    const = NormalizerBuffers({"x": (1,)}, clip=None, min_std=0.5)
     const.update({"x": np.ones((10, 1))})
     assert float(const.normalize("x", torch.tensor([[2.0]]))) == pytest.approx(2.0)
 
@@ -218,19 +219,23 @@ def test_bad_input_raises_config_error():
         Encoder({}, proprio_dim=0)
 
 
-def test_absorbing_external_statistics_reproduces_external_normalisation():
+def test_absorbing_the_engine_normaliser_reproduces_its_normalisation():
     obs_space, act_space = spaces()
     gen = torch.Generator().manual_seed(2)
     external = make_visual_policy(obs_space, act_space, gen, normalize_observations=False,
                                   head_hidden=[64, 32])
+    engine = ObservationNormalizer(clip=1.5)
+    engine.update(random_obs(obs_space, 40, seed=7))
     batch = random_obs(obs_space, 5, seed=8)
-    mean = {k: v.mean(0) for k, v in batch.items()}
-    std = {k: v.std(0) + 0.1 for k, v in batch.items()}
-    normalised = {k: np.clip((v - mean[k]) / std[k], -5, 5) for k, v in batch.items()}
+    normalised = engine.snapshot()(batch)
+    assert max(np.abs(v).max() for v in normalised.values()) == 1.5  # the clip binds
     with torch.no_grad():
         expected = external(normalised)
-        external.absorb_normalizer(mean, std, clip=5.0)
+        external.absorb_normalizer(engine)
         torch.testing.assert_close(external(batch), expected, rtol=1e-4, atol=1e-5)
+    ours = external.encoder.normalizer.snapshot()
+    for key, std in engine.snapshot().std.items():
+        np.testing.assert_array_equal(ours.std[key], std)  # the same statistics and rule
     with pytest.raises(ConfigError, match="policy.kwargs"):
         make_visual_policy(obs_space, act_space, gen, hidden_units=3)
 

@@ -1,6 +1,10 @@
-"""Running mean/std: per-rollout moments merged in order, flat and dict observations."""
+"""The one observation normaliser (piars.normalization): per-rollout moments merged in order,
+flat and dict observations, one min-std rule, and the network's buffers that hold it."""
+
+from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -72,12 +76,12 @@ def test_empty_normaliser_is_the_identity_and_a_constant_feature_is_floored_and_
 def test_the_encoder_normalises_by_the_same_rule():
     import torch
 
-    from piars.nets.encoder import ObservationNormalizer as EncoderNormalizer
+    from piars.nets.encoder import NormalizerBuffers
 
     batch = np.array([[1.0, 0.0], [1.0, 2.0], [1.0, 4.0]])
     engine = ObservationNormalizer()
     engine.merge([{"x": Moments.from_batch(batch)}])
-    encoder = EncoderNormalizer({"x": (2,)})
+    encoder = NormalizerBuffers({"x": (2,)})
     encoder.update({"x": torch.as_tensor(batch)})
     probe = np.array([[1.05, 7.0], [3.0, -40.0]])
     want = np.stack([engine.snapshot()({"x": row})["x"] for row in probe])
@@ -111,7 +115,7 @@ def test_clip_and_state_round_trip():
 def test_the_encoder_keeps_the_legacy_rule_by_the_same_function():
     import torch
 
-    from piars.nets.encoder import ObservationNormalizer as EncoderNormalizer
+    from piars.nets.encoder import NormalizerBuffers
     from piars.normalization import floored_std
 
     std = np.array([0.0, 5e-9, 1e-3, 2.0])
@@ -120,7 +124,102 @@ def test_the_encoder_keeps_the_legacy_rule_by_the_same_function():
     batch = np.array([[1.0, 0.0], [1.0, 2.0], [1.0, 4.0]])
     engine = ObservationNormalizer(clip=None, min_std=None)
     engine.merge([{"x": Moments.from_batch(batch)}])
-    encoder = EncoderNormalizer({"x": (2,)}, clip=None, min_std=None)
+    encoder = NormalizerBuffers({"x": (2,)}, clip=None, min_std=None)
     encoder.update({"x": torch.as_tensor(batch)})
     np.testing.assert_array_equal(encoder.std("x").numpy(), engine.snapshot().std["x"])
     assert np.array_equal(encoder.std("x").numpy(), [1.0, 2.0])
+
+
+# Network states written before the network's normaliser held only count, mean and m2 (its
+# buffers had a var per key too), and what that code computed
+# (tests/data/make_old_normalizer_states.py).
+OLD_STATES = Path(__file__).with_name("data") / "old_normalizer_states.pt"
+
+
+def test_a_network_state_of_the_earlier_format_loads_and_normalises_as_before():
+    import torch
+
+    from piars.nets.encoder import Encoder
+
+    old = torch.load(OLD_STATES, weights_only=True)
+    assert any(name.endswith(".var") for name in old["state"])  # the earlier format
+    encoder = Encoder({}, proprio_dim=3, latent_dim=4)
+    encoder.load_state_dict(old["state"])  # strict: the var buffers are converted away
+    assert set(encoder.state_dict()) == {n for n in old["state"] if not n.endswith(".var")}
+    with torch.no_grad():
+        assert torch.equal(encoder.normalizer.normalize("proprio", old["probe"]),
+                           old["normalised"])
+        assert torch.equal(encoder({"proprio": old["probe"]}), old["encoded"])
+    encoder.normalizer.update({"proprio": old["more"]})  # and the statistics go on the same
+    for name, value in encoder.state_dict().items():
+        assert torch.equal(value, old["after"][name]), name
+
+
+def test_the_one_conversion_of_earlier_network_states():
+    import torch
+
+    from piars.errors import CheckpointError
+    from piars.nets.encoder import Encoder, upgrade_network_state
+    from piars.runtime.policies import load_policy_state
+
+    old = torch.load(OLD_STATES, weights_only=True)
+    encoder = Encoder({}, proprio_dim=3, latent_dim=4)
+    # a policy_state (numpy, as in ARS checkpoints) converts by the same function
+    numpy_state = {name: value.numpy() for name, value in old["state"].items()}
+    upgraded = upgrade_network_state(encoder, numpy_state)
+    assert set(upgraded) == set(encoder.state_dict())
+    assert set(numpy_state) > set(upgraded)  # the input is left as it was
+    load_policy_state(encoder, numpy_state)
+    assert torch.equal(encoder.normalizer.stats["proprio"].m2,
+                       old["state"]["normalizer.stats.proprio.m2"])
+    # a var set from outside (count 1, m2 0, var 4) has no count and m2 to divide the same
+    with pytest.raises(CheckpointError, match=r"normalizer\.stats\.proprio\.var"):
+        Encoder({}, proprio_dim=3, latent_dim=4).load_state_dict(old["absorbed"])
+
+
+def test_a_network_holds_the_normaliser_state_in_buffers_updated_in_place():
+    import torch
+
+    from piars.nets.encoder import NormalizerBuffers
+
+    rng = np.random.default_rng(4)
+    buffers = NormalizerBuffers({"x": (2, 3), "y": (1,)}, clip=3.0, min_std=0.5)
+    assert sorted(name for name, _ in buffers.named_buffers()) == [
+        f"stats.{k}.{b}" for k in ("x", "y") for b in ("count", "m2", "mean")]
+    before = list(buffers.buffers())
+    batch = {"x": rng.normal(size=(7, 2, 3)), "y": rng.normal(size=(7, 1))}
+    buffers.update(batch)
+    # in place: SAC's target encoder copies the online one's buffers by reference
+    assert all(a is b for a, b in zip(before, buffers.buffers(), strict=True))
+    engine = ObservationNormalizer(clip=3.0, min_std=0.5)
+    engine.update(batch)
+    ours = buffers.normalizer()
+    assert (ours.clip, ours.min_std) == (3.0, 0.5)
+    for key in batch:
+        assert ours.moments[key].count == engine.moments[key].count == 7
+        assert np.array_equal(ours.moments[key].m2, engine.moments[key].m2)
+        assert np.array_equal(buffers.std(key).numpy(), engine.std(key))
+    probe = rng.normal(size=(4, 2, 3)) * 5
+    assert np.array_equal(buffers.normalize("x", torch.as_tensor(probe)).numpy(),
+                          engine.snapshot()({"x": probe})["x"])  # float64: the same bits
+    other = NormalizerBuffers({"x": (2, 3), "y": (1,)})
+    other.load(engine)
+    for a, b in zip(other.buffers(), buffers.buffers(), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_one_formula_for_numpy_and_torch_and_torchscript():
+    import torch
+
+    from piars.normalization import normalize
+
+    rng = np.random.default_rng(5)
+    value, mean = rng.normal(0, 30, (6, 4)), rng.normal(size=4)
+    std = rng.uniform(0.01, 2.0, 4)
+    want = np.clip((value - mean) / std, -10.0, 10.0)
+    assert np.array_equal(normalize(value, mean, std, 10.0), want)
+    tensors = [torch.as_tensor(a) for a in (value, mean, std)]
+    assert np.array_equal(normalize(*tensors, 10.0).numpy(), want)
+    scripted = torch.jit.script(normalize)
+    assert np.array_equal(scripted(*tensors, 10.0).numpy(), want)
+    assert np.array_equal(scripted(*tensors, None).numpy(), (value - mean) / std)

@@ -119,7 +119,7 @@ def test_flat_box_observations_work(tmp_path):
         snapshot = algo.search.normalizer.snapshot()
         obs = np.array([0.3, -0.2, 1.5], np.float32)
         expected = algo.policy.act(np.asarray(snapshot(obs), np.float32))
-        algo.policy.absorb_normalizer(snapshot.mean, snapshot.std, snapshot.clip)
+        algo.policy.absorb_normalizer(algo.search.normalizer)
         np.testing.assert_allclose(algo.policy.act(obs), expected, rtol=1e-5, atol=1e-6)
 
 

@@ -1,7 +1,8 @@
 """The observation normaliser of piars: running mean and std per key, one min-std rule.
 
-`ObservationNormalizer` keeps the statistics of the ARS engine (ARS V2, paper A.4;
-`piars.algos.search`). It holds
+One class, `ObservationNormalizer`, keeps the statistics of every normalised observation in
+piars: those of the ARS engine (ARS V2, paper A.4; `piars.algos.search`) and those of a
+network that normalises its own input (`piars.nets.encoder`, SAC and PI-SAC). It holds
 
 - the running moments (`piars.moments.Moments`) of each observation key: a dict observation
   (a Gymnasium Dict space) has one set per key, a flat one the key `FLAT_KEY` ("");
@@ -15,9 +16,11 @@
   normalise with during an iteration while the learner's statistics move on;
 - its checkpoint state (`state_dict`), which an ARS checkpoint holds under "normalizer".
 
-A network that normalises its own input (`piars.nets.encoder.ObservationNormalizer`, SAC and
-PI-SAC) keeps its statistics in module buffers and divides by the same `floored_std`.
-`normalize` is the one formula for numpy arrays (the workers, in float64) and torch tensors.
+A network that normalises its own input needs its statistics in its ``state_dict()``:
+`piars.nets.encoder.NormalizerBuffers` holds this class's count, mean and m2 as module buffers,
+builds an `ObservationNormalizer` from them to update or to normalise, and has no statistics of
+its own. `normalize` is the one formula for numpy arrays (the workers, in float64) and torch
+tensors (the network, in its dtype, and the TorchScript export) alike.
 """
 
 from __future__ import annotations

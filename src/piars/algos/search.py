@@ -32,6 +32,7 @@ from piars.algos.ars import (
 from piars.algos.interface import EvalEpisode
 from piars.config import Config, resolve_top_directions
 from piars.errors import ConfigError
+from piars.nets.encoder import upgrade_network_state
 from piars.normalization import ObservationNormalizer
 from piars.runtime.backends import Backend, make_backend
 from piars.runtime.noise import (
@@ -173,7 +174,7 @@ class ParameterSearch:
         """Another run's network (its `policy_state`) and normaliser as the starting point:
         theta is read back from the loaded network; the optimiser starts afresh."""
         ours = policy_state(self.policy)
-        theirs = network["policy"]
+        theirs = upgrade_network_state(self.policy, network["policy"])  # of an earlier piars
         for name in sorted(set(ours) | set(theirs)):
             have = np.shape(theirs[name]) if name in theirs else "missing"
             want = ours[name].shape if name in ours else "missing"

@@ -98,7 +98,7 @@ def build_deployable(trained: TrainedPolicy) -> DeployablePolicy:
     snapshot = trained.snapshot
     if snapshot is None:
         return network.deployable(frame_stack=max(stacks))
-    return network.deployable(snapshot.mean, snapshot.std, snapshot.clip, max(stacks))
+    return network.deployable(snapshot, max(stacks))
 
 
 def export_policy(run_dir: Path | str, out: Path | str | None = None, onnx: bool = False,

@@ -5,8 +5,9 @@ z_t. Each depth image goes through its own small CNN (phi_v, no weight sharing b
 the two 64-d camera features are concatenated with the proprioceptive state (and the navigation
 goal, when there is one), projected linearly to 128 units and squashed with tanh.
 
-Observations are normalised by a running mean and standard deviation held as module buffers, so
-the statistics travel with ``state_dict()`` and reach rollout workers with the rest of the policy.
+Observations are normalised by a running mean and standard deviation (`piars.normalization`)
+held as module buffers (`NormalizerBuffers`), so the statistics travel with ``state_dict()`` and
+reach rollout workers with the rest of the policy.
 Cameras are optional: with none (the flat-ground task) phi is only the projection of proprio.
 """
 
@@ -20,10 +21,16 @@ import numpy as np
 import torch
 from torch import nn
 
-from piars.errors import ConfigError
+from piars.errors import CheckpointError, ConfigError
 from piars.moments import Moments
 from piars.nets.tensors import as_float_tensor
-from piars.normalization import NORMALIZER_CLIP, NORMALIZER_MIN_STD, floored_std
+from piars.normalization import (
+    NORMALIZER_CLIP,
+    NORMALIZER_MIN_STD,
+    NormalizerSnapshot,
+    ObservationNormalizer,
+    normalize,
+)
 
 PROPRIO_KEY = "proprio"
 GOAL_KEY = "goal"
@@ -52,50 +59,66 @@ def order_camera_keys(keys: Iterable[str]) -> tuple[str, ...]:
     return tuple(known + others)
 
 
-def normalize_observation(value: torch.Tensor, mean: torch.Tensor, std: torch.Tensor,
-                          clip: float | None) -> torch.Tensor:
-    """(value - mean) / std, cut to [-clip, clip] (none when clip is None), in value's dtype:
-    what `ObservationNormalizer` and the exported `piars.nets.policy.DeployablePolicy` apply
-    (TorchScript compiles it)."""
-    out = (value - mean.to(value.dtype)) / std.to(value.dtype)
-    if clip is not None:
-        out = out.clamp(-clip, clip)
-    return out
-
-
-class _KeyStatistics(nn.Module):
-    """Running count, mean and sum of squared deviations of one observation key (buffers,
-    float64), and the variance the forward pass divides by (derived from them by
-    `piars.moments.Moments`, or set from outside by ``set_statistics``)."""
+class _KeyBuffers(nn.Module):
+    """One observation key's running count, mean and sum of squared deviations (float64
+    buffers): the state of its `piars.moments.Moments`."""
 
     def __init__(self, shape: Sequence[int]) -> None:
         super().__init__()
         self.register_buffer("count", torch.zeros((), dtype=torch.float64))
         self.register_buffer("mean", torch.zeros(tuple(shape), dtype=torch.float64))
         self.register_buffer("m2", torch.zeros(tuple(shape), dtype=torch.float64))
-        self.register_buffer("var", torch.ones(tuple(shape), dtype=torch.float64))
 
     def moments(self) -> Moments:
         return Moments(int(self.count), self.mean.numpy().copy(), self.m2.numpy().copy())
 
     def assign(self, moments: Moments) -> None:
+        # in place: SAC keeps references to the buffers (its target encoder copies them)
         self.count.fill_(float(moments.count))
         self.mean.copy_(torch.from_numpy(moments.mean))
         self.m2.copy_(torch.from_numpy(moments.m2))
-        self.var.copy_(torch.from_numpy(moments.variance()))
 
 
-class ObservationNormalizer(nn.Module):
-    """Per-element running mean/std normalisation of a dict of observations.
+def upgrade_normalizer_state(state: dict[str, Any], prefix: str = "") -> None:
+    """The one conversion of a `NormalizerBuffers` state written before it held only count,
+    mean and m2 (up to commit 4d55f78), in place; ``prefix`` is the module's in `state`. Each
+    key's ``var`` buffer, m2 / (n - 1) (1 below two samples) rewritten with every update, goes:
+    the std is derived from count and m2 as it was. A ``var`` that is not that raises
+    CheckpointError rather than being replaced by another divisor (``set_statistics`` of those
+    versions, behind ``VisualPolicy.absorb_normalizer``, wrote one; no piars code saved it)."""
+    head = prefix + "stats."
+    for name in [n for n in state if n.startswith(head) and n.endswith(".var")]:
+        base = name[:-len("var")]  # prefix + "stats.<key>."
+        moments = Moments(int(np.asarray(state[base + "count"])),
+                          np.asarray(state[base + "mean"]),
+                          np.asarray(state[base + "m2"], np.float64))
+        if not np.array_equal(np.asarray(state[name]), moments.variance()):
+            raise CheckpointError(f"normaliser state {name!r}: not m2 / (n - 1) of its count "
+                                  "and m2 (set from outside); no conversion keeps its divisor")
+        del state[name]
 
-    The statistics only change when ``update`` or ``set_statistics`` is called (on the learner),
-    so they are frozen while a policy rolls out. Elements whose standard deviation is below
-    ``min_std`` (constant pixels, for example) are divided by ``min_std`` rather than blown up;
-    normalised values are clipped to ``[-clip, clip]`` (no clipping when ``clip`` is None). The
-    floor is the one rule of every normaliser, `piars.normalization.floored_std` (``min_std``
-    None: the legacy rule), shared with the ARS engine's numpy normaliser
-    (`piars.normalization.ObservationNormalizer`).
-    Before the first update the normaliser is the identity (mean 0, variance 1).
+
+def upgrade_network_state(network: nn.Module, state: Mapping[str, Any]) -> dict[str, Any]:
+    """`state` (a ``state_dict()`` or a `piars.runtime.policies.policy_state` of `network`,
+    perhaps written by an earlier piars) in the current format: `upgrade_normalizer_state` for
+    each `NormalizerBuffers` in `network` (``load_state_dict`` does this by itself)."""
+    state = dict(state)
+    for name, module in network.named_modules():
+        if isinstance(module, NormalizerBuffers):
+            upgrade_normalizer_state(state, f"{name}." if name else "")
+    return state
+
+
+class NormalizerBuffers(nn.Module):
+    """A network's observation normaliser: the state of a `piars.normalization.
+    ObservationNormalizer` (count, mean and m2 per key, float64 buffers under
+    ``stats.<key>``), so that the statistics travel with ``state_dict()``; the statistics and
+    the rule are that class's (`normalizer`), this module only holds them.
+
+    They change only on ``update`` or ``load`` (on the learner), so they are frozen while a
+    policy rolls out. Before the first update the normaliser is mean 0 and std 1 (still
+    clipped at ``clip``). States written with an earlier ``var`` buffer per key load through
+    `upgrade_normalizer_state`.
     """
 
     __jit_unused_properties__ = ["keys"]  # its buffers go into an exported policy, not its code
@@ -114,56 +137,59 @@ class ObservationNormalizer(nn.Module):
         self.clip = clip
         self.min_std = min_std
         self.shapes = {key: tuple(int(s) for s in shape) for key, shape in shapes.items()}
-        self.stats = nn.ModuleDict({key: _KeyStatistics(s) for key, s in self.shapes.items()})
+        self.stats = nn.ModuleDict({key: _KeyBuffers(s) for key, s in self.shapes.items()})
 
     @property
     def keys(self) -> tuple[str, ...]:
         return tuple(self.shapes)
 
+    def normalizer(self, keys: Iterable[str] | None = None) -> ObservationNormalizer:
+        """An `ObservationNormalizer` of a copy of these statistics (of `keys`, else all)."""
+        keys = self.shapes if keys is None else keys
+        return ObservationNormalizer(self.clip, self.min_std,
+                                     {key: self.stats[key].moments() for key in keys})
+
+    @torch.no_grad()
+    def load(self, normalizer: ObservationNormalizer) -> None:
+        """Take `normalizer`'s statistics (of the keys it has and this module holds), clip and
+        min_std."""
+        for key, moments in normalizer.moments.items():
+            if key in self.stats:
+                self.stats[key].assign(moments)
+        self.clip = normalizer.clip
+        self.min_std = normalizer.min_std
+
+    def snapshot(self) -> NormalizerSnapshot:
+        return self.normalizer().snapshot()
+
     def std(self, key: str) -> torch.Tensor:
-        """The std this key is divided by: the one rule, `piars.normalization.floored_std`."""
-        return torch.from_numpy(floored_std(self.stats[key].var.sqrt().numpy(), self.min_std))
+        """The std this key is divided by (float64): `ObservationNormalizer.std`."""
+        return torch.from_numpy(self.normalizer((key,)).std(key))
 
     def normalize(self, key: str, value: torch.Tensor) -> torch.Tensor:
-        return normalize_observation(value, self.stats[key].mean, self.std(key), self.clip)
+        """`piars.normalization.normalize` in value's dtype."""
+        mean, std = self.stats[key].mean.to(value.dtype), self.std(key).to(value.dtype)
+        return normalize(value, mean, std, self.clip)
 
     @torch.no_grad()
     def update(self, batch: ObservationBatch) -> None:
         """Merge the statistics of a batch (leading axis = samples) into the running ones
-        (`piars.moments.Moments`: merging batches in a fixed order gives the same result
-        however the samples were split)."""
-        for key in self.shapes:
-            if key not in batch:
-                continue
-            value = batch[key]
-            if isinstance(value, torch.Tensor):
-                value = value.detach().cpu().numpy()
-            x = np.asarray(value, dtype=np.float64).reshape((-1, *self.shapes[key]))
-            if x.shape[0] == 0:
-                continue
-            moments = self.stats[key].moments()
-            moments.update(x)
-            self.stats[key].assign(moments)
+        (`ObservationNormalizer.update`)."""
+        rows: dict[str, np.ndarray] = {}
+        for key, shape in self.shapes.items():
+            if key in batch:
+                value = batch[key]
+                if isinstance(value, torch.Tensor):
+                    value = value.detach().cpu().numpy()
+                rows[key] = np.asarray(value, dtype=np.float64).reshape((-1, *shape))
+        normalizer = self.normalizer(rows)
+        normalizer.update(rows)
+        self.load(normalizer)
 
-    @torch.no_grad()
-    def set_statistics(
-        self,
-        key: str,
-        mean: torch.Tensor | np.ndarray,
-        std: torch.Tensor | np.ndarray,
-        count: float = 1.0,
-    ) -> None:
-        """Overwrite one key's statistics, e.g. from the ARS engine's merged normaliser (its
-        std, floored its own way, is divided by as given)."""
-        if key not in self.stats:
-            raise ConfigError(f"normalizer key: {key!r} is not one of {sorted(self.stats)}")
-        stats = self.stats[key]
-        stats.mean.copy_(torch.as_tensor(np.asarray(mean), dtype=torch.float64)
-                         .reshape(self.shapes[key]))
-        stats.var.copy_(torch.as_tensor(np.asarray(std), dtype=torch.float64)
-                        .reshape(self.shapes[key]) ** 2)
-        stats.count.fill_(float(count))
-        stats.m2.copy_(stats.var * max(float(count) - 1.0, 0.0))
+    def _load_from_state_dict(self, state_dict: dict[str, Any], prefix: str,
+                              *args: Any, **kwargs: Any) -> None:
+        upgrade_normalizer_state(state_dict, prefix)  # states written with a var buffer
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
 
 class CameraCNN(nn.Module):
@@ -245,7 +271,7 @@ class Encoder(nn.Module):
         if self.goal_dim:
             shapes[GOAL_KEY] = (self.goal_dim,)
         self.observation_shapes = shapes
-        self.normalizer = ObservationNormalizer(shapes, clip=clip_observations, min_std=min_std)
+        self.normalizer = NormalizerBuffers(shapes, clip=clip_observations, min_std=min_std)
         self.cnns = nn.ModuleDict({
             key: CameraCNN(shapes[key], conv_channels=conv_channels, features=camera_features)
             for key in self.camera_keys

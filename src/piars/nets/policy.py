@@ -27,12 +27,18 @@ from piars.nets.encoder import (
     ObservationBatch,
     as_observation_dict,
     init_parameters,
-    normalize_observation,
     parameter_count,
 )
 from piars.nets.head import PolicyHead
 from piars.nets.tensors import as_float_tensor
-from piars.normalization import NORMALIZER_CLIP, NORMALIZER_MIN_STD
+from piars.normalization import (
+    FLAT_KEY,
+    NORMALIZER_CLIP,
+    NORMALIZER_MIN_STD,
+    NormalizerSnapshot,
+    ObservationNormalizer,
+    normalize,
+)
 
 # Names of the parameter subsets that ARS can search.
 SEARCH_SUBSETS = ("head", "all")
@@ -128,39 +134,23 @@ class VisualPolicy(nn.Module):
         return self.forward(batch)[0].numpy()
 
     @torch.no_grad()
-    def absorb_normalizer(
-        self,
-        mean: Mapping[str, np.ndarray],
-        std: Mapping[str, np.ndarray],
-        clip: float | None,
-    ) -> None:
-        """Copy external normalisation statistics (the ARS engine's snapshot) into the
+    def absorb_normalizer(self, normalizer: ObservationNormalizer) -> None:
+        """Take the ARS engine's normaliser (its statistics, clip and min_std) into the
         encoder's buffers and switch internal normalisation on, so that the policy alone
-        reproduces what the rollouts did (for export and deployment)."""
-        normalizer = self.encoder.normalizer
-        if self.flat_observation and "" in mean:  # the engine's key for a flat observation
-            mean, std = {PROPRIO_KEY: mean[""]}, {PROPRIO_KEY: std[""]}
-        for key in normalizer.keys:
-            if key in mean:
-                normalizer.set_statistics(key, mean[key], std[key])
-        normalizer.clip = clip
-        # The snapshot's std is already floored, by the rule its statistics were kept with
-        # (`piars.normalization`; old checkpoints have their own): divide by it as it is.
-        normalizer.min_std = 1e-12
+        normalises by the statistics and the rule the rollouts did (in its own dtype)."""
+        moments = normalizer.moments
+        if self.flat_observation and FLAT_KEY in moments:  # the engine's key for a flat one
+            moments = {PROPRIO_KEY: moments[FLAT_KEY]}
+        self.encoder.normalizer.load(
+            ObservationNormalizer(normalizer.clip, normalizer.min_std, moments))
         self.encoder.normalize = True
 
-    def deployable(
-        self,
-        mean: Mapping[str, np.ndarray] | None = None,
-        std: Mapping[str, np.ndarray] | None = None,
-        clip: float | None = None,
-        frame_stack: int = 1,
-    ) -> DeployablePolicy:
+    def deployable(self, snapshot: NormalizerSnapshot | None = None,
+                   frame_stack: int = 1) -> DeployablePolicy:
         """This network as a frozen TorchScript-able module for a robot (`DeployablePolicy`):
-        ``mean`` and ``std`` (per key) and ``clip`` are the ARS engine's normaliser snapshot
-        that the rollouts normalised with; without them the encoder's own statistics are used
-        when it normalises (else none)."""
-        return DeployablePolicy(self, mean, std, clip, frame_stack).eval()
+        ``snapshot`` is the ARS engine's frozen normaliser that the rollouts normalised with;
+        without one the encoder's own statistics are used when it normalises (else none)."""
+        return DeployablePolicy(self, snapshot, frame_stack).eval()
 
     def searched_parameter_names(self, subset: str) -> list[str]:
         """Names (as in ``named_parameters``) of the parameters ARS searches for a subset."""
@@ -198,9 +188,7 @@ class DeployablePolicy(nn.Module):
     def __init__(
         self,
         network: VisualPolicy,
-        mean: Mapping[str, np.ndarray] | None = None,
-        std: Mapping[str, np.ndarray] | None = None,
-        clip: float | None = None,
+        snapshot: NormalizerSnapshot | None = None,
         frame_stack: int = 1,
     ) -> None:
         super().__init__()
@@ -212,20 +200,18 @@ class DeployablePolicy(nn.Module):
         self.proprio_dim = int(encoder.proprio_dim)
         self.goal_dim = int(encoder.goal_dim)
         # Statistics, float64 as in the rollouts: the engine's frozen snapshot, else the
-        # encoder's own (by its floor, `ObservationNormalizer.std`) when it normalises.
+        # encoder's own when it normalises; a key without statistics passes through.
+        if snapshot is None and encoder.normalize:
+            snapshot = encoder.normalizer.snapshot()
         stats: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
         used_clip = None
         for key, shape in encoder.observation_shapes.items():
             key_mean = torch.zeros(shape, dtype=torch.float64)
             key_std = torch.ones(shape, dtype=torch.float64)
-            if mean is not None and std is not None and key in mean:
-                key_mean = torch.as_tensor(np.asarray(mean[key]), dtype=torch.float64)
-                key_std = torch.as_tensor(np.asarray(std[key]), dtype=torch.float64)
-                used_clip = clip
-            elif mean is None and encoder.normalize:
-                key_mean = encoder.normalizer.stats[key].mean.detach().clone()
-                key_std = encoder.normalizer.std(key).detach().clone()
-                used_clip = encoder.normalizer.clip
+            if snapshot is not None and key in snapshot.mean:
+                key_mean = torch.as_tensor(np.asarray(snapshot.mean[key]), dtype=torch.float64)
+                key_std = torch.as_tensor(np.asarray(snapshot.std[key]), dtype=torch.float64)
+                used_clip = snapshot.clip
             stats[key] = (key_mean.reshape(shape), key_std.reshape(shape))
         self.clip = float(used_clip) if used_clip is not None else -1.0  # -1: no clipping
         for name, key in (("front", "depth_front"), ("rear", "depth_rear"),
@@ -243,7 +229,7 @@ class DeployablePolicy(nn.Module):
         clip: float | None = None
         if self.clip > 0:
             clip = self.clip
-        return normalize_observation(x.to(torch.float64), mean, std, clip).to(torch.float32)
+        return normalize(x.to(torch.float64), mean, std, clip).to(torch.float32)
 
     def forward(self, depth_front: torch.Tensor, depth_rear: torch.Tensor,
                 proprio: torch.Tensor, goal: torch.Tensor | None = None) -> torch.Tensor:

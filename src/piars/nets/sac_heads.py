@@ -19,7 +19,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from piars.nets.encoder import PROPRIO_KEY, ObservationBatch, ObservationNormalizer
+from piars.nets.encoder import PROPRIO_KEY, NormalizerBuffers, ObservationBatch
 from piars.nets.tensors import as_float_tensor
 from piars.normalization import NORMALIZER_CLIP, NORMALIZER_MIN_STD
 
@@ -36,8 +36,8 @@ class IdentityEncoder(nn.Module):
         self.camera_keys: tuple[str, ...] = ()
         self.observation_shapes = {PROPRIO_KEY: (self.proprio_dim,)}
         self.normalize = bool(normalize)
-        self.normalizer = ObservationNormalizer(self.observation_shapes, clip=clip_observations,
-                                                min_std=min_std)
+        self.normalizer = NormalizerBuffers(self.observation_shapes, clip=clip_observations,
+                                            min_std=min_std)
         self.future_dim = self.proprio_dim
 
     def prepared(self, obs: ObservationBatch) -> torch.Tensor:
