@@ -97,3 +97,18 @@ def test_a_reference_id_names_the_courses_it_runs_on():
 
     assert scanned_task_id("piars/FourStoneCourseHeightScan-v0") == "piars/FourStoneCourse-v1"
     assert scanned_task_id("piars/FourStoneCourse-v1") is None
+
+
+def test_the_reference_runs_the_tasks_courses_with_dynamics_randomisation_on():
+    """The same seed gives the same course; the noise draws differ (the task's cameras draw
+    their sensor noise from the episode's generator, the reference has no cameras)."""
+    scan = gym.make("piars/UnevenSteppingStonesHeightScan-v0")
+    task = gym.make("piars/UnevenSteppingStones-v1")
+    try:
+        for seed in (3, 2000):
+            scan.reset(seed=seed)
+            task.reset(seed=seed)
+            assert scan.unwrapped.scene.layout == task.unwrapped.scene.layout
+    finally:
+        scan.close()
+        task.close()
