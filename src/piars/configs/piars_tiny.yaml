@@ -1,4 +1,4 @@
-# One PI-ARS iteration of two 3-step rollouts on the easy stepping stones (a few seconds): a
+# One PI-ARS iteration of two 3-step rollouts on the easy stepping stones (-v1, a few seconds): a
 # real run folder, with a checkpoint and a replay buffer, for the tests of eval, render, export
 # and deploy and for benchmarks/deploy_latency.py. PyTorch's initialisation, every layer random,
 # so that the images move the command.
@@ -6,7 +6,7 @@ description: "one PI-ARS iteration of two 3-step rollouts on the easy stepping s
 algo: piars
 seed: 0
 env:
-  id: piars/EasySteppingStones-v0
+  id: piars/EasySteppingStones-v1
   kwargs: {time_limit_s: 1.0}
   max_episode_steps: 3
 policy:
