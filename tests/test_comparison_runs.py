@@ -64,6 +64,9 @@ def test_campaign_report_tables_every_run_the_references_and_the_paired_differen
     assert rows[4] == "| oracle | | | 9.600 | 1.00 | | |"
     assert ("PI-ARS minus ARS over seeds [0, 1]: distance +0.300 +- 0.200 m (s.e.; per seed "
             "+0.500, +0.100), success rate +0.050 +- 0.050.") in lines
+    data["settings"]["T"]["final_task"] = "FourStoneCourse"  # trained on T, judged elsewhere
+    assert markdown_report(data).splitlines()[0].endswith(
+        "final policies on 50 courses of FourStoneCourse never trained on")
 
 
 def test_runs_are_on_the_tasks_newest_version_and_take_their_algorithms_overrides():

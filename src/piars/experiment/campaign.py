@@ -346,9 +346,12 @@ def markdown_report(data: Mapping[str, Any]) -> str:
         runs = sorted((r for r in data["runs"] if r["task"] == task),
                       key=lambda r: (r["algo"] != "piars", r["seed"]))
         first = runs[0]
+        settings = data["settings"][task]
+        judged = settings.get("final_task", task)  # files before --final-task: the task's own
+        where = "" if judged == task else f" of {judged}"
         out += [f"**{task}**: {first['directions']} directions, top {first['top']}, step size "
                 f"{first['step_size']}, noise {first['noise_std']}; final policies on "
-                f"{data['settings'][task]['final_episodes']} courses never trained on", "",
+                f"{settings['final_episodes']} courses{where} never trained on", "",
                 "| algo | seed | training episodes | final distance, m | final success rate "
                 "| core-hours | final terminations |", "|---|---|---|---|---|---|---|"]
         out += [f"| {r['algo']} | {r['seed']} | {r['episodes']} | {r['final_distance_m']:.3f} "
