@@ -53,7 +53,10 @@ def test_eval_writes_json_and_matches_the_training_rollouts(trained_run):
 
 
 def test_eval_cli_on_another_task(trained_run, capsys):
+    import torch
+
     run_dir, _ = trained_run
+    torch.set_num_threads(2)  # what a fresh process on two cores starts with
     code = main(["eval", str(run_dir), "--task", "piars/FourStoneCourse-v1", "--episodes", "1",
                  "--time-limit-s", "0.2", "--seed", "3"])
     assert code == 0
@@ -63,6 +66,7 @@ def test_eval_cli_on_another_task(trained_run, capsys):
     assert data["task"] == "piars/FourStoneCourse-v1"
     assert data["termination_counts"] == {"time_limit": 1}
     assert data["results"][0]["steps"] == 4
+    assert torch.get_num_threads() == 1  # it rolls out as a worker does: one torch thread
 
 
 @pytest.mark.parametrize("args, message", [

@@ -35,6 +35,7 @@ from piars.experiment.run_folder import TrainedPolicy, load_trained_policy, make
 from piars.nets.policy import observation_shapes
 from piars.runtime.episodes import run_episode
 from piars.runtime.noise import derive_seed
+from piars.runtime.threads import limit_threads
 
 # Seed stream of the evaluation episodes; far from the trainers' streams so they never collide.
 STREAM_EVAL_CLI = 301
@@ -223,6 +224,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    limit_threads()  # this process rolls out: one BLAS and one torch thread, as a worker
     run_dir, shipped = resolve_run_dir(args.run_dir, args.pretrained)
     summary = evaluate_run(run_dir, args.task, args.episodes, args.seed, args.time_limit_s,
                            write=not shipped, progress=not args.no_progress)

@@ -40,6 +40,7 @@ from piars.experiment.evaluate import check_compatible, task_env_args
 from piars.experiment.pretrained import resolve_run_dir
 from piars.experiment.run_folder import load_trained_policy, make_policy_env
 from piars.experiment.video import check_video_path, write_video
+from piars.runtime.threads import limit_threads
 
 
 def commanded_footholds_world(env: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -152,6 +153,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
+    limit_threads()  # this process rolls out: one BLAS and one torch thread, as a worker
     run_dir, shipped = resolve_run_dir(args.run_dir, args.pretrained)
     out = args.out if args.out is not None or not shipped else f"{args.pretrained}.mp4"
     print(render_run(run_dir, out, args.seconds, args.task, args.seed, args.episodes))
