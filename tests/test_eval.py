@@ -53,7 +53,10 @@ def test_eval_writes_json_and_matches_the_training_rollouts(trained_run):
 
 
 def test_eval_cli_on_another_task(trained_run, capsys):
+    import torch
+
     run_dir, _ = trained_run
+    torch.set_num_threads(2)  # what a fresh process on two cores starts with
     code = main(["eval", str(run_dir), "--task", "piars/FourStoneCourse-v1", "--episodes", "1",
                  "--time-limit-s", "0.2", "--seed", "3"])
     assert code == 0
@@ -63,6 +66,7 @@ def test_eval_cli_on_another_task(trained_run, capsys):
     assert data["task"] == "piars/FourStoneCourse-v1"
     assert data["termination_counts"] == {"time_limit": 1}
     assert data["results"][0]["steps"] == 4
+    assert torch.get_num_threads() == 1  # it rolls out as a worker does: one torch thread
 
 
 def test_eval_on_the_other_engine(trained_run):
@@ -200,3 +204,23 @@ def test_render_refuses_a_video_format_it_cannot_write_before_filming(trained_ru
     assert not (tmp_path / "x.webm").exists()
     assert main(["render", str(run_dir), "--episodes", "0"]) == 2
     assert "--episodes" in capsys.readouterr().err
+
+
+def test_a_policy_on_its_own_older_version_is_evaluated_without_gymnasiums_warning(
+        tmp_path):
+    import warnings
+
+    import gymnasium as gym
+
+    cfg = load_config("piars_tiny", overrides=[
+        "env.id=piars/EasySteppingStones-v0", "env.kwargs.time_limit_s=0.1",
+        "env.max_episode_steps=2", "eval.episodes=1"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # training on -v0 is warned of
+        with Runner(cfg, tmp_path / "run") as runner:
+            runner.train()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        evaluate_run(tmp_path / "run", episodes=1, write=False)  # its own version: silent
+    with pytest.warns(DeprecationWarning, match="is out of date"):  # a user's own make: warned
+        gym.make("piars/EasySteppingStones-v0", cameras=False).close()

@@ -47,13 +47,12 @@ from piars.algos.interface import Counters, EvalEpisode, IterationResult
 from piars.algos.search import check_same_network
 from piars.config import Config
 from piars.errors import ConfigError
-from piars.moments import NORMALIZER_CLIP
-from piars.nets.encoder import as_observation_dict
+from piars.nets.encoder import as_observation_dict, upgrade_network_state
 from piars.nets.head import PolicyHead, decode_bins, two_hot
 from piars.nets.policy import VisualPolicy, make_visual_policy
+from piars.normalization import NORMALIZER_CLIP, ObservationNormalizer
 from piars.runtime.backends import Backend, make_backend
 from piars.runtime.noise import STREAM_INIT, derive_seed, stream_rng, torch_generator
-from piars.runtime.normalizer import ObservationNormalizer
 from piars.runtime.policies import FlatParameters, load_policy_state, policy_state
 from piars.runtime.replay import DEPTH_FORMATS, LabelledReplay
 from piars.runtime.rollout import (
@@ -355,8 +354,9 @@ class DAgger:
     def start_from(self, network: dict[str, Any]) -> None:
         """Another run's network (and normaliser) as the student's start; the dataset and the
         optimiser start afresh."""
-        check_same_network(policy_state(self.policy), network["policy"])
-        load_policy_state(self.policy, network["policy"])
+        theirs = upgrade_network_state(self.policy, network["policy"])  # of an earlier piars
+        check_same_network(policy_state(self.policy), theirs)
+        load_policy_state(self.policy, theirs)
         if network.get("normalizer") is not None:
             self.normalizer.load_state_dict(network["normalizer"])
 

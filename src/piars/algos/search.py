@@ -32,6 +32,8 @@ from piars.algos.ars import (
 from piars.algos.interface import EvalEpisode
 from piars.config import Config, resolve_top_directions
 from piars.errors import ConfigError
+from piars.nets.encoder import upgrade_network_state
+from piars.normalization import ObservationNormalizer
 from piars.runtime.backends import Backend, make_backend
 from piars.runtime.noise import (
     STREAM_DIRECTIONS,
@@ -42,7 +44,6 @@ from piars.runtime.noise import (
     shared_noise_table,
     stream_rng,
 )
-from piars.runtime.normalizer import ObservationNormalizer
 from piars.runtime.policies import FlatParameters, load_policy_state, policy_state
 from piars.runtime.rollout import Broadcast, RolloutResult, RolloutSpec, WorkerSpec
 
@@ -185,7 +186,7 @@ class ParameterSearch:
     def start_from(self, network: dict[str, Any]) -> None:
         """Another run's network (its `policy_state`) and normaliser as the starting point:
         theta is read back from the loaded network; the optimiser starts afresh."""
-        theirs = network["policy"]
+        theirs = upgrade_network_state(self.policy, network["policy"])  # of an earlier piars
         check_same_network(policy_state(self.policy), theirs)
         load_policy_state(self.policy, theirs)
         self.set_theta(self.flat.get())

@@ -38,9 +38,9 @@ from piars.envs.rendering import (  # noqa: F401  (re-exported for callers of th
 from piars.errors import ConfigError
 from piars.experiment.evaluate import check_compatible, task_env_args
 from piars.experiment.pretrained import resolve_run_dir
-from piars.experiment.run_folder import load_trained_policy
+from piars.experiment.run_folder import load_trained_policy, make_policy_env
 from piars.experiment.video import check_video_path, write_video
-from piars.runtime.rollout import make_env
+from piars.runtime.threads import limit_threads
 
 
 def commanded_footholds_world(env: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -85,7 +85,7 @@ def render_run(run_dir: Path | str, out: Path | str | None = None, seconds: floa
     trained = load_trained_policy(run_dir)
     env_id, kwargs, max_steps = task_env_args(
         trained, task, seconds + 1.0 if (task or trained.env_id).startswith("piars/") else None)
-    env = make_env(env_id, kwargs, max_steps)
+    env = make_policy_env(env_id, kwargs, max_steps, trained.env_id)
     frames: list[np.ndarray] = []
     try:
         check_compatible(trained, env, env_id)
@@ -153,6 +153,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
+    limit_threads()  # this process rolls out: one BLAS and one torch thread, as a worker
     run_dir, shipped = resolve_run_dir(args.run_dir, args.pretrained)
     out = args.out if args.out is not None or not shipped else f"{args.pretrained}.mp4"
     print(render_run(run_dir, out, args.seconds, args.task, args.seed, args.episodes))

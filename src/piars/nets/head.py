@@ -14,8 +14,10 @@ and past it) into the gap between them; the argmax picks one of them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
+import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
@@ -154,3 +156,24 @@ class PolicyHead(nn.Module):
         bias = self.mlp[-1].bias
         prior = -self.centres.abs()
         bias[self.num_regressed:] = prior.repeat(self.num_binned)
+
+
+def make_head_policy(observation_space: gym.spaces.Box, action_space: gym.spaces.Box,
+                     generator: torch.Generator, hidden: Sequence[int] = (64, 32)) -> PolicyHead:
+    """``policy.name=head``: the head alone on a flat observation (no encoder), initialised as
+    the paper's network's head is (`piars.nets.policy.init_policy_parameters`, ``scaled``):
+    LeCun-uniform weights, zero biases, a zero output layer. The privileged height-scan
+    reference searches it (`piars.envs.height_scan`)."""
+    if not isinstance(observation_space, gym.spaces.Box) or len(observation_space.shape) != 1:
+        raise ConfigError(f"policy.name=head needs a flat Box observation, got "
+                          f"{observation_space}")
+    head = PolicyHead(int(observation_space.shape[0]), action_space.low, action_space.high,
+                      hidden=tuple(int(h) for h in hidden))
+    with torch.no_grad():
+        for layer in head.mlp:
+            if isinstance(layer, nn.Linear):
+                bound = math.sqrt(3.0 / layer.weight.shape[1])
+                layer.weight.uniform_(-bound, bound, generator=generator)
+                layer.bias.zero_()
+        head.mlp[-1].weight.zero_()
+    return head
