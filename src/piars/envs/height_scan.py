@@ -26,6 +26,7 @@ from gymnasium.envs.registration import load_env_creator
 
 from piars.envs import task_versions
 from piars.envs.control.controller import NOMINAL_FOOTHOLDS_XY
+from piars.envs.terrain_view import scene_heights_m
 from piars.errors import ConfigError
 
 # The foot lines: y of the left and right nominal footholds in the base frame (m).
@@ -66,20 +67,17 @@ class HeightScanObservation(gym.ObservationWrapper):
         high = np.full(size, np.inf, dtype=np.float32)
         low[:len(self.points_yaw_m)], high[:len(self.points_yaw_m)] = HEIGHT_RANGE_M
         self.observation_space = gym.spaces.Box(low, high, (size,), np.float32)
-        self._heights = np.empty(len(self.points_yaw_m), dtype=np.float64)
 
     def scan_m(self) -> np.ndarray:
         """The heights along the foot lines now, relative to the base (m, gaps at
         ``gap_height_m``): the first part of the observation."""
         base = self.env.unwrapped
         state = base.robot_state()
-        yaw = state.yaw_rad
-        c, s = math.cos(yaw), math.sin(yaw)
+        c, s = math.cos(state.yaw_rad), math.sin(state.yaw_rad)
         x0, y0, z0 = (float(v) for v in state.base_position_world)
-        lookup = base.scene.ground_height_m
-        for i, (px, py) in enumerate(self.points_yaw_m):
-            self._heights[i] = lookup(x0 + c * px - s * py, y0 + s * px + c * py) - z0
-        heights = np.where(np.isfinite(self._heights), self._heights, self.gap_height_m)
+        px, py = self.points_yaw_m[:, 0], self.points_yaw_m[:, 1]
+        heights = scene_heights_m(base.scene, x0 + c * px - s * py, y0 + s * px + c * py) - z0
+        heights = np.where(np.isfinite(heights), heights, self.gap_height_m)
         return np.clip(heights, *HEIGHT_RANGE_M)
 
     def observation(self, observation: dict[str, np.ndarray]) -> np.ndarray:

@@ -146,7 +146,7 @@ class SteppingStoneOracle:
         # trot pair lift together and are chosen jointly (see _choose_group).
         soon = np.flatnonzero(t_lift <= base_env.config.policy_dt_s + 1e-3)
         # which legs take this step's command (what a student learning from it weighs most)
-        self.lifting_legs = np.zeros(4, dtype=bool)
+        self.lifting_legs[:] = False
         self.lifting_legs[soon] = True
         for group in _groups(soon, t_lift):
             base_at_landing = position + predicted_world * (t_lift[group[0]] + t_swing)

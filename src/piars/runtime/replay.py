@@ -333,6 +333,18 @@ class ReplayBuffer:
         self.depth_scale_m = float(state["depth_scale_m"])
         self._index_cache = {}
 
+    def _rows_of(self, per_row: np.ndarray) -> np.ndarray:
+        """A subclass's per-row array, in the order `state_dict` stores the rows."""
+        return per_row[_rows_in_order(self._episodes, self.capacity)]
+
+    def _load_rows(self, per_row: np.ndarray, stored: np.ndarray,
+                   state: Mapping[str, Any]) -> None:
+        """Fill a subclass's per-row array from `stored` (as `_rows_of` wrote it for `state`),
+        zero elsewhere."""
+        episodes = np.asarray(state["episodes"], dtype=np.int64).reshape(-1, 3)
+        per_row[:] = 0
+        per_row[_rows_in_order(episodes, self.capacity)] = stored
+
 
 class TransitionReplay(ReplayBuffer):
     """The sub-trajectory buffer plus a terminal flag per row, for one-step (SAC) transitions.
@@ -379,14 +391,12 @@ class TransitionReplay(ReplayBuffer):
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()
-        state["terminal"] = self._terminal[_rows_in_order(self._episodes, self.capacity)]
+        state["terminal"] = self._rows_of(self._terminal)
         return state
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         super().load_state_dict(state)
-        episodes = np.asarray(state["episodes"], dtype=np.int64).reshape(-1, 3)
-        self._terminal[:] = 0.0
-        self._terminal[_rows_in_order(episodes, self.capacity)] = state["terminal"]
+        self._load_rows(self._terminal, state["terminal"], state)
 
 
 class LabelledReplay(ReplayBuffer):
@@ -442,11 +452,9 @@ class LabelledReplay(ReplayBuffer):
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()
-        state["lifting"] = self._lifting[_rows_in_order(self._episodes, self.capacity)]
+        state["lifting"] = self._rows_of(self._lifting)
         return state
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         super().load_state_dict(state)
-        episodes = np.asarray(state["episodes"], dtype=np.int64).reshape(-1, 3)
-        self._lifting[:] = False
-        self._lifting[_rows_in_order(episodes, self.capacity)] = state["lifting"]
+        self._load_rows(self._lifting, state["lifting"], state)
