@@ -14,6 +14,13 @@
    `tests/test_shipped_policy.py` can repeat them. (They can differ from the run's own final
    figures: fewer courses, and the checkout's code may have changed since the campaign ran.)
 
+A run outside the campaign (the DAgger student, docs/DAGGER.md) ships with `--run RUN_DIR
+--name NAME`: its check is `--check-episodes` of the final courses (seed `--final-seed`, at
+`--time-limit-s`), recorded in its own `policy.json` only.
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/ship_policy.py --run runs/dagger/stones-mse-s0 \
+        --name uneven_stepping_stones_student --check-episodes 50
+
 Prints `SHIPPED name=<name> source_run=<run> check_distance_m=<x> check_success_rate=<x>`.
 """
 
@@ -23,6 +30,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+import yaml
 
 from piars.runtime.threads import limit_threads
 
@@ -34,7 +43,6 @@ from piars.experiment.pretrained import (  # noqa: E402
     package_policy,
     package_size_bytes,
     pretrained_name,
-    pretrained_run_dir,
 )
 
 
@@ -47,7 +55,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--check-episodes", type=int, default=5)
     p.add_argument("--pretrained-root", type=Path, default=None,
                    help="where to ship (default: the package's piars/pretrained)")
+    p.add_argument("--run", type=Path, default=None,
+                   help="ship this run folder instead of the campaign's best (needs --name)")
+    p.add_argument("--name", default=None, help="the shipped name (with --run)")
+    p.add_argument("--final-seed", type=int, default=2000,
+                   help="with --run: the seed stream of the check courses")
+    p.add_argument("--time-limit-s", type=float, default=40.0,
+                   help="with --run: the check courses' time limit")
     args = p.parse_args(argv)
+    if (args.run is None) != (args.name is None):
+        p.error("--run and --name go together (a run outside the campaign needs a name)")
+    if args.run is not None:
+        return ship_run(args)
 
     data = json.loads(args.json.read_text())
     best = best_run(data, args.task)
@@ -71,22 +90,44 @@ def main(argv: list[str] | None = None) -> int:
     dest = package_policy(args.root / best["run_dir"], name, root=args.pretrained_root,
                           info=info, description=description)
 
-    summary = evaluate_run(pretrained_run_dir(name, args.pretrained_root),
-                           episodes=args.check_episodes, seed=settings["final_seed"],
-                           time_limit_s=settings["time_limit_s"], write=False)
-    check = {"episodes": args.check_episodes, "seed": settings["final_seed"],
-             "time_limit_s": settings["time_limit_s"],
-             "distance_mean_m": summary.distance_mean_m, "success_rate": summary.success_rate,
-             "distances_m": [r.distance_m for r in summary.results],
-             "termination_counts": summary.termination_counts}
-    record = json.loads((dest / "policy.json").read_text())
-    record["check"] = check
-    (dest / "policy.json").write_text(json.dumps(record, indent=1) + "\n")
+    summary, check = check_shipped(dest, args.check_episodes, settings["final_seed"],
+                                   settings["time_limit_s"])
     data.setdefault("shipped", {})[args.task] = {"name": name, "source_run": best["run_dir"],
                                                  "check": check}
     args.json.write_text(json.dumps(data, indent=1) + "\n")
     size_mb = package_size_bytes(dest) / 1e6
     print(f"SHIPPED name={name} source_run={best['run_dir']} "
+          f"check_distance_m={summary.distance_mean_m:.3f} "
+          f"check_success_rate={summary.success_rate:.2f} size_mb={size_mb:.2f}")
+    return 0
+
+
+def check_shipped(dest: Path, episodes: int, seed: int, time_limit_s: float):
+    """Evaluate the shipped policy at `dest` as `--pretrained` loads it, on the first
+    `episodes` courses of `seed`; record the figures in its policy.json."""
+    summary = evaluate_run(dest, episodes=episodes, seed=seed, time_limit_s=time_limit_s,
+                           write=False)
+    check = {"episodes": episodes, "seed": seed, "time_limit_s": time_limit_s,
+             "distance_mean_m": summary.distance_mean_m, "success_rate": summary.success_rate,
+             "distances_m": [r.distance_m for r in summary.results],
+             "successes": [bool(r.success) for r in summary.results],
+             "termination_counts": summary.termination_counts}
+    record = json.loads((dest / "policy.json").read_text())
+    record["check"] = check
+    (dest / "policy.json").write_text(json.dumps(record, indent=1) + "\n")
+    return summary, check
+
+
+def ship_run(args: argparse.Namespace) -> int:
+    """Ship one run folder (not chosen from a campaign) under --name, checked on its own."""
+    config = yaml.safe_load((args.run / "config.yaml").read_text())
+    info = {"task": config["env"]["id"], "seed": config["seed"],
+            "final_courses": {"seed": args.final_seed, "episodes": args.check_episodes,
+                              "time_limit_s": args.time_limit_s}}
+    dest = package_policy(args.run, args.name, root=args.pretrained_root, info=info)
+    summary, _ = check_shipped(dest, args.check_episodes, args.final_seed, args.time_limit_s)
+    size_mb = package_size_bytes(dest) / 1e6
+    print(f"SHIPPED name={args.name} source_run={args.run.name} "
           f"check_distance_m={summary.distance_mean_m:.3f} "
           f"check_success_rate={summary.success_rate:.2f} size_mb={size_mb:.2f}")
     return 0

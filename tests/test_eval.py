@@ -11,7 +11,13 @@ from piars.config import load_config
 from piars.envs.rendering import chase_view, overhead_view, project_px
 from piars.experiment import pretrained
 from piars.experiment.evaluate import episode_seeds, evaluate_run
-from piars.experiment.pretrained import available, metadata, package_policy, pretrained_name
+from piars.experiment.pretrained import (
+    available,
+    metadata,
+    package_policy,
+    pretrained_name,
+    shipped_for,
+)
 from piars.experiment.render import LEG_COLORS_RGB, compose_frame, render_run
 from piars.experiment.runner import Runner
 from piars.runtime.rollout import RolloutSpec
@@ -172,6 +178,23 @@ def test_shipped_policy_names_follow_the_task_ids():
     assert pretrained_name("piars/QuincuncialPiles-v0") == "quincuncial_piles"
     # a later camera layout's policy never takes the name of the first one's
     assert pretrained_name("piars/UnevenSteppingStones-v1") == "uneven_stepping_stones_v1"
+
+
+def test_the_demo_films_the_layouts_searched_policy_then_the_student(tmp_path):
+    root = tmp_path / "pretrained"
+    for name in ("uneven_stepping_stones", "uneven_stepping_stones_student"):
+        (root / name).mkdir(parents=True)
+        (root / name / "config.yaml").write_text("algo: piars\n")
+    # no -v1 policy shipped: the first layout's, then the student
+    assert shipped_for("piars/UnevenSteppingStones-v1", root) == [
+        "uneven_stepping_stones", "uneven_stepping_stones_student"]
+    (root / "uneven_stepping_stones_v1").mkdir()
+    (root / "uneven_stepping_stones_v1" / "config.yaml").write_text("algo: piars\n")
+    assert shipped_for("piars/UnevenSteppingStones-v1", root) == [
+        "uneven_stepping_stones_v1", "uneven_stepping_stones_student"]
+    assert shipped_for("piars/UnevenSteppingStones-v0", root) == [
+        "uneven_stepping_stones", "uneven_stepping_stones_student"]
+    assert shipped_for("piars/QuincuncialPiles-v0", root) == []
 
 
 def test_eval_shows_a_progress_bar_on_stderr(trained_run, capsys):

@@ -1,6 +1,7 @@
-"""The policy shipped for uneven stepping stones is the campaign's best PI-ARS stones run, and it
-does on its check courses what docs/results/campaign.json says it did when it was shipped
-(`benchmarks/ship_policy.py`, which picks it with `piars.experiment.campaign.best_run`)."""
+"""The policies shipped in the package: each repeats on its check courses what its policy.json
+says it did when it was shipped (`benchmarks/ship_policy.py`), and the one shipped from a
+campaign is that campaign's best PI-ARS run (`piars.experiment.campaign.best_run`) with the
+figures docs/results/campaign.json gives it."""
 
 from __future__ import annotations
 
@@ -20,25 +21,37 @@ from piars.experiment.pretrained import (
 
 ROOT = Path(__file__).parents[1]
 CAMPAIGN = json.loads((ROOT / "docs" / "results" / "campaign.json").read_text())
-TASK = "UnevenSteppingStones"
-NAME = "uneven_stepping_stones"
+CHECKED_COURSES = 5  # the first courses of each policy's check, repeated here
 
 
-def test_the_shipped_policy_is_the_campaigns_best_stones_run():
-    assert NAME in available()
-    info = metadata(NAME)
-    best = best_run(CAMPAIGN, TASK)
-    assert info["source_run"] == best["run_dir"] == CAMPAIGN["shipped"][TASK]["source_run"]
-    assert info["final_distance_m"] == pytest.approx(best["final_distance_m"])
-    assert info["final_success_rate"] == pytest.approx(best["final_success_rate"])
-    assert package_size_bytes(pretrained_run_dir(NAME)) < 5e6
+def test_a_policy_is_shipped_for_each_task_the_campaign_names():
+    assert CAMPAIGN.get("shipped"), "docs/results/campaign.json names no shipped policy"
+    for task, shipped in CAMPAIGN["shipped"].items():
+        assert shipped["name"] in available()
+        info = metadata(shipped["name"])
+        best = best_run(CAMPAIGN, task)
+        assert info["source_run"] == best["run_dir"] == shipped["source_run"]
+        assert info["final_distance_m"] == pytest.approx(best["final_distance_m"])
+        assert info["final_success_rate"] == pytest.approx(best["final_success_rate"])
+        assert info["check"] == shipped["check"]
 
 
-def test_the_shipped_policy_repeats_its_check_courses():
-    check = CAMPAIGN["shipped"][TASK]["check"]  # the first k final courses, measured when shipped
-    summary = evaluate_run(pretrained_run_dir(NAME), episodes=check["episodes"],
-                           seed=check["seed"], time_limit_s=check["time_limit_s"], write=False)
-    # The same code on the same courses repeats the rollouts; the margin allows for a BLAS that
-    # rounds differently on another CPU (one course's fall moved by about a metre).
-    assert summary.distance_mean_m == pytest.approx(check["distance_mean_m"], abs=0.25)
-    assert summary.success_rate == pytest.approx(check["success_rate"], abs=1.0 / check["episodes"])
+@pytest.mark.parametrize("name", available())
+def test_a_shipped_policy_repeats_its_check_courses(name):
+    info = metadata(name)
+    check = info["check"]  # measured when shipped, with the code of that day
+    episodes = min(CHECKED_COURSES, check["episodes"])
+    summary = evaluate_run(pretrained_run_dir(name), episodes=episodes, seed=check["seed"],
+                           time_limit_s=check["time_limit_s"], write=False)
+    # The same code on the same courses repeats the rollouts (the check's courses are the
+    # first of its seed stream); the margin allows for a BLAS that rounds differently on
+    # another CPU (one course's fall moved by about a metre).
+    expected = check["distances_m"][:episodes]
+    assert summary.distance_mean_m == pytest.approx(sum(expected) / episodes, abs=0.25)
+    crossed = sum(r.success for r in summary.results)
+    if "successes" in check:  # per course
+        assert crossed == pytest.approx(sum(check["successes"][:episodes]), abs=1)
+    else:  # an older record: the rate over all its courses, all of them repeated here
+        assert episodes == check["episodes"]
+        assert crossed == pytest.approx(check["success_rate"] * episodes, abs=1)
+    assert package_size_bytes(pretrained_run_dir(name)) < 5e6

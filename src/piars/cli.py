@@ -29,7 +29,7 @@ from piars.experiment.cli_flags import (
     add_budget_flags,
     flag_overrides,
 )
-from piars.experiment.pretrained import available, pretrained_name, pretrained_run_dir
+from piars.experiment.pretrained import available, pretrained_run_dir, shipped_for
 from piars.experiment.render import render_run
 from piars.experiment.runner import RESUMABLE_PREFIXES, failed_start, train_run_folder
 from piars.plugins import load_attribute
@@ -174,17 +174,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if rc == 0 and cfg.env.id.startswith("piars/"):
         video = render_run(run_dir, run_dir / "final_policy.mp4", seconds=DEMO_VIDEO_S)
         print(f"video of the final policy: {video}")
-        # the policy shipped for this id, or else for the task's first camera layout (filmed
-        # on its own layout)
-        names = [n for n in dict.fromkeys([pretrained_name(cfg.env.id), pretrained_name(
-            cfg.env.id.rsplit("-v", 1)[0] + "-v0")]) if n in available()]
-        if names:
-            name = names[0]
-            video = render_run(pretrained_run_dir(name), run_dir / "shipped_policy.mp4",
+        # the policies shipped for this task (the searched one of this camera layout, or
+        # else of the first; then the distilled student), each filmed on its own cameras
+        names = shipped_for(cfg.env.id)
+        for name in names:
+            video = render_run(pretrained_run_dir(name), run_dir / f"shipped_{name}.mp4",
                                seconds=SHIPPED_VIDEO_S)
             print(f"video of the policy shipped for the task (--pretrained {name}, on its own "
                   f"cameras): {video}")
-        else:
+        if not names:
             print(f"no policy is shipped for {cfg.env.id} (shipped: "
                   f"{', '.join(available()) or 'none'})")
     return rc

@@ -40,6 +40,17 @@ def pretrained_name(env_id: str) -> str:
     return name if version == "0" else f"{name}_v{version}"
 
 
+def shipped_for(env_id: str, root: Path | None = None) -> list[str]:
+    """The shipped policies `piars demo` films for `env_id`, in order: the searched (PI-ARS)
+    policy of its camera layout, or else of the task's first layout (``-v0``), then the
+    task's distilled student (``<task>_student``, docs/DAGGER.md), where they are shipped."""
+    names = available(root)
+    searched = [n for n in (pretrained_name(env_id),
+                            pretrained_name(env_id.rsplit("-v", 1)[0] + "-v0")) if n in names]
+    student = pretrained_name(env_id.rsplit("-v", 1)[0] + "-v0") + "_student"
+    return searched[:1] + ([student] if student in names else [])
+
+
 def available(root: Path | None = None) -> list[str]:
     """Names of the shipped policies (under `root`, default the package's)."""
     root = PRETRAINED_DIR if root is None else root
