@@ -60,8 +60,10 @@ def timed(fn, items, steps: int) -> np.ndarray:
 
 
 def row(name: str, ms: np.ndarray) -> str:
-    return (f"{name:<40}{ms.mean():>8.2f}{np.percentile(ms, 50):>8.2f}"
-            f"{np.percentile(ms, 99):>8.2f}{ms.max():>8.2f}")
+    return (
+        f"{name:<40}{ms.mean():>8.2f}{np.percentile(ms, 50):>8.2f}"
+        f"{np.percentile(ms, 99):>8.2f}{ms.max():>8.2f}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -89,8 +91,9 @@ def main(argv: list[str] | None = None) -> int:
     trained = load_trained_policy(run_dir)
     exported = export_policy(run_dir, Path(tmp.name) / "policy.pt")["torchscript"]
 
-    robot = SimRobot(trained.env_id if args.run_dir else ENV_ID, seed=1,
-                     env_kwargs={"time_limit_s": 10.0})
+    robot = SimRobot(
+        trained.env_id if args.run_dir else ENV_ID, seed=1, env_kwargs={"time_limit_s": 10.0}
+    )
     reference = TrainingTimePolicy(trained)
     recorder = LogRecorder(robot.policy_dt_s)
     with robot:
@@ -103,9 +106,14 @@ def main(argv: list[str] | None = None) -> int:
     module = policy.module
     front_range = DepthRange(*policy.ranges["depth_front"])
     rear_range = DepthRange(*policy.ranges["depth_rear"])
-    small = [(torch.from_numpy(process_depth(r.depth_front_m, front_range)),
-              torch.from_numpy(process_depth(r.depth_rear_m, rear_range)),
-              torch.from_numpy(r.proprio)) for r in readings]
+    small = [
+        (
+            torch.from_numpy(process_depth(r.depth_front_m, front_range)),
+            torch.from_numpy(process_depth(r.depth_rear_m, rear_range)),
+            torch.from_numpy(r.proprio),
+        )
+        for r in readings
+    ]
 
     def module_step(item):
         with torch.inference_mode():
@@ -137,14 +145,20 @@ def main(argv: list[str] | None = None) -> int:
         ("training-time path (reference)", timed(reference, readings, args.steps)),
         ("our NS in-paint (clip + fill), front frame", timed(inpaint_one, readings, args.steps)),
         ("our NS in-paint (clip + fill), rear frame", timed(inpaint_rear, readings, args.steps)),
-        ("cv2.inpaint NS r=1, one frame (same values)",
-         timed(opencv_inpaint_one, opencv_inputs, args.steps)),
-        ("process_depth, one 640x480 frame",
-         timed(lambda r: process_depth(r.depth_front_m, front_range), readings, args.steps)),
+        (
+            "cv2.inpaint NS r=1, one frame (same values)",
+            timed(opencv_inpaint_one, opencv_inputs, args.steps),
+        ),
+        (
+            "process_depth, one 640x480 frame",
+            timed(lambda r: process_depth(r.depth_front_m, front_range), readings, args.steps),
+        ),
     ]
-    print(f"torch {torch.__version__}, 1 thread; frames {readings[0].depth_front_m.shape}, "
-          f"{holes:.1%} of front and {holes_rear:.1%} of rear pixels missing; load average "
-          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(
+        f"torch {torch.__version__}, 1 thread; frames {readings[0].depth_front_m.shape}, "
+        f"{holes:.1%} of front and {holes_rear:.1%} of rear pixels missing; load average "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+    )
     print(f"{'ms per step':<40}{'mean':>8}{'p50':>8}{'p99':>8}{'max':>8}")
     for name, ms in results:
         print(row(name, ms))
@@ -157,8 +171,10 @@ def main(argv: list[str] | None = None) -> int:
     steps = sum(s.steps for s in stats_all)
     overruns = sum(s.overruns for s in stats_all)
     p99 = max(s.step_ms["p99"] for s in stats_all)
-    print(f"real-time loop at 20 Hz on the replayed frames: {steps} steps, {overruns} overruns, "
-          f"worst p99 step {p99:.2f} ms")
+    print(
+        f"real-time loop at 20 Hz on the replayed frames: {steps} steps, {overruns} overruns, "
+        f"worst p99 step {p99:.2f} ms"
+    )
     tmp.cleanup()
     return 0
 

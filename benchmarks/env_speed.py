@@ -57,6 +57,7 @@ class Timers:
                 return fn(*args, **kwargs)
             finally:
                 self.totals[name] = self.totals.get(name, 0.0) + time.perf_counter() - t0
+
         return timed
 
 
@@ -80,8 +81,7 @@ class TimedEnv:
         ctrl = env.controller
         ctrl.update = timers.wrap("control", type(ctrl).update.__get__(ctrl))
         for camera in env.cameras:
-            camera.process = timers.wrap("depth_pipeline",
-                                         type(camera).process.__get__(camera))
+            camera.process = timers.wrap("depth_pipeline", type(camera).process.__get__(camera))
 
     def _reset(self, seed=None) -> None:
         saved = dict(self.timers.totals)
@@ -111,22 +111,29 @@ class TimedEnv:
     def result(self) -> dict:
         split = {k: v / self.step_s for k, v in self.timers.totals.items()}
         split["other"] = 1.0 - sum(split.values())
-        return {"steps_per_s": self.steps / self.step_s, "sim_per_wall": self.sim_s / self.step_s,
-                "sim_per_cpu": self.sim_s / self.cpu_s, "reset_s": self.reset_s / self.resets,
-                "split": split}
+        return {
+            "steps_per_s": self.steps / self.step_s,
+            "sim_per_wall": self.sim_s / self.step_s,
+            "sim_per_cpu": self.sim_s / self.cpu_s,
+            "reset_s": self.reset_s / self.resets,
+            "split": split,
+        }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=300, help="policy steps per task and engine")
-    parser.add_argument("--rounds", type=int, default=3,
-                        help="alternating rounds the steps are split into")
+    parser.add_argument(
+        "--rounds", type=int, default=3, help="alternating rounds the steps are split into"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--engines", nargs="+", default=list(ENGINES), choices=ENGINES)
     parser.add_argument("--tasks", nargs="*", default=list(TASKS)[:4], choices=list(TASKS))
     args = parser.parse_args()
-    print(f"{'task':30s} {'engine':8s} {'steps/s':>8s} {'sim/wall':>8s} {'sim/cpu':>8s} "
-          f"{'reset s':>8s}  split of step time: " + ", ".join(PARTS))
+    print(
+        f"{'task':30s} {'engine':8s} {'steps/s':>8s} {'sim/wall':>8s} {'sim/cpu':>8s} "
+        f"{'reset s':>8s}  split of step time: " + ", ".join(PARTS)
+    )
     for name in args.tasks:
         timed = {engine: TimedEnv(TASKS[name], engine, args.seed) for engine in args.engines}
         per_round = max(1, args.steps // args.rounds)
@@ -139,23 +146,35 @@ def main() -> None:
             r = results[engine] = timed[engine].result()
             timed[engine].env.close()
             split = "  ".join(f"{k} {100 * r['split'].get(k, 0.0):4.1f}%" for k in PARTS)
-            print(f"{name:30s} {engine:8s} {r['steps_per_s']:8.1f} {r['sim_per_wall']:8.2f} "
-                  f"{r['sim_per_cpu']:8.2f} {r['reset_s']:8.2f}  {split}", flush=True)
+            print(
+                f"{name:30s} {engine:8s} {r['steps_per_s']:8.1f} {r['sim_per_wall']:8.2f} "
+                f"{r['sim_per_cpu']:8.2f} {r['reset_s']:8.2f}  {split}",
+                flush=True,
+            )
         for engine in args.engines:
             r = results[engine]
-            print(f"RESULT task={name} engine={engine} policy_steps_per_s={r['steps_per_s']:.2f} "
-                  f"sim_s_per_wall_s={r['sim_per_wall']:.3f} "
-                  f"sim_s_per_cpu_s={r['sim_per_cpu']:.3f}", flush=True)
+            print(
+                f"RESULT task={name} engine={engine} policy_steps_per_s={r['steps_per_s']:.2f} "
+                f"sim_s_per_wall_s={r['sim_per_wall']:.3f} "
+                f"sim_s_per_cpu_s={r['sim_per_cpu']:.3f}",
+                flush=True,
+            )
         for engine in args.engines:
             per = np.array(rounds[engine])
-            print(f"ROUNDS task={name} engine={engine} sim_s_per_wall_s="
-                  f"{','.join(f'{x:.2f}' for x in per)} median={np.median(per):.3f} "
-                  f"max={per.max():.3f}", flush=True)
+            print(
+                f"ROUNDS task={name} engine={engine} sim_s_per_wall_s="
+                f"{','.join(f'{x:.2f}' for x in per)} median={np.median(per):.3f} "
+                f"max={per.max():.3f}",
+                flush=True,
+            )
         if {"mujoco", "pybullet"} <= set(results):
             m, p = results["mujoco"], results["pybullet"]
-            print(f"RATIO task={name} mujoco_over_pybullet="
-                  f"{m['steps_per_s'] / p['steps_per_s']:.2f} "
-                  f"cpu_ratio={m['sim_per_cpu'] / p['sim_per_cpu']:.2f}", flush=True)
+            print(
+                f"RATIO task={name} mujoco_over_pybullet="
+                f"{m['steps_per_s'] / p['steps_per_s']:.2f} "
+                f"cpu_ratio={m['sim_per_cpu'] / p['sim_per_cpu']:.2f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":
