@@ -28,8 +28,12 @@ from piars.envs.depth import DepthNoiseParams, DepthRange, add_sensor_noise, pro
 from piars.envs.physics import ENGINES  # noqa: E402
 from piars.envs.physics.multiray import depth_image_multiray  # noqa: E402
 
-TASKS = ["piars/UnevenSteppingStones-v0", "piars/QuincuncialPiles-v0",
-         "piars/MovingPlatforms-v0", "piars/IndoorNavigation-v0"]
+TASKS = [
+    "piars/UnevenSteppingStones-v0",
+    "piars/QuincuncialPiles-v0",
+    "piars/MovingPlatforms-v0",
+    "piars/IndoorNavigation-v0",
+]
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -51,26 +55,37 @@ def main() -> None:
     depth_range = DepthRange(0.2, 3.0)
     for height, width in ((480, 640), (48, 64)):
         frame = rng.uniform(0.4, 2.5, (height, width)).astype(np.float32)
-        holes = add_sensor_noise(frame, rng, DepthNoiseParams(dropout_probability=0.02,
-                                                              edge_dropout_probability=0.0))
-        print(f"process_depth {width}x{height}, {100 * np.mean(holes == 0):.1f}% missing: "
-              f"{_median_ms(lambda h=holes: process_depth(h, depth_range), 200):.3f} ms")
-        print(f"add_sensor_noise {width}x{height}: "
-              f"{_median_ms(lambda f=frame: add_sensor_noise(f, rng, DepthNoiseParams(), depth_range), 200):.3f} ms")  # noqa: E501
+        holes = add_sensor_noise(
+            frame, rng, DepthNoiseParams(dropout_probability=0.02, edge_dropout_probability=0.0)
+        )
+        print(
+            f"process_depth {width}x{height}, {100 * np.mean(holes == 0):.1f}% missing: "
+            f"{_median_ms(lambda h=holes: process_depth(h, depth_range), 200):.3f} ms"
+        )
+        noise_ms = _median_ms(
+            lambda f=frame: add_sensor_noise(f, rng, DepthNoiseParams(), depth_range), 200
+        )
+        print(f"add_sensor_noise {width}x{height}: {noise_ms:.3f} ms")
     for task in args.tasks:
         for engine in args.engines:
             env = gym.make(task, engine=engine, randomize_dynamics=False).unwrapped
             env.reset(seed=0)
             world, robot = env.world, env.robot
             for camera in env.cameras:
-                ms = _median_ms(lambda c=camera, w=world, r=robot: c.render_depth_m(
-                    w, r.base_position_world, r.base_quaternion_xyzw), args.repeats)
+                ms = _median_ms(
+                    lambda c=camera, w=world, r=robot: c.render_depth_m(
+                        w, r.base_position_world, r.base_quaternion_xyzw
+                    ),
+                    args.repeats,
+                )
                 line = f"RESULT task={task} engine={engine} camera={camera.name} render_ms={ms:.3f}"
                 if engine == "mujoco":
-                    view = camera.depth_view(*camera.pose_world(robot.base_position_world,
-                                                                robot.base_quaternion_xyzw))
-                    multiray = _median_ms(lambda v=view, w=world: depth_image_multiray(w, v),
-                                          args.repeats)
+                    view = camera.depth_view(
+                        *camera.pose_world(robot.base_position_world, robot.base_quaternion_xyzw)
+                    )
+                    multiray = _median_ms(
+                        lambda v=view, w=world: depth_image_multiray(w, v), args.repeats
+                    )
                     line += f" multiray_ms={multiray:.3f}"
                 print(line, flush=True)
             env.close()
