@@ -35,7 +35,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 import torch
 
-ENV_ID = "piars/EasySteppingStones-v0"
+ENV_ID = "piars/EasySteppingStones-v1"
 
 
 def make_tiny_run(run_dir: Path) -> Path:

@@ -32,17 +32,35 @@ limit_threads()
 
 import numpy as np  # noqa: E402
 
-from piars.envs import paper_tasks  # noqa: E402
+from piars.envs import paper_tasks, registered_camera_layout, task_versions  # noqa: E402
 from piars.envs.physics import ENGINES  # noqa: E402
 
-TASKS = {
-    "piars/UnevenSteppingStones-v0": paper_tasks.make_uneven_stepping_stones,
-    "piars/QuincuncialPiles-v0": paper_tasks.make_quincuncial_piles,
-    "piars/MovingPlatforms-v0": paper_tasks.make_moving_platforms,
-    "piars/IndoorNavigation-v0": paper_tasks.make_indoor_navigation,
-    "piars/EasySteppingStones-v0": paper_tasks.make_easy_stepping_stones,
-    "piars/FourStoneCourse-v0": paper_tasks.make_four_stone_course,
+FACTORIES = {
+    "UnevenSteppingStones": paper_tasks.make_uneven_stepping_stones,
+    "QuincuncialPiles": paper_tasks.make_quincuncial_piles,
+    "MovingPlatforms": paper_tasks.make_moving_platforms,
+    "IndoorNavigation": paper_tasks.make_indoor_navigation,
+    "EasySteppingStones": paper_tasks.make_easy_stepping_stones,
+    "FourStoneCourse": paper_tasks.make_four_stone_course,
 }
+
+
+def _maker(env_id: str, factory):
+    """The factory with the id's registered camera layout (the other kwargs are the factory's
+    defaults, as the id's)."""
+    layout = registered_camera_layout(env_id)
+    if layout is None:
+        return factory
+    return lambda **kwargs: factory(camera_layout=layout, **kwargs)
+
+
+# every registered version of each task, the newest (the default) first
+TASKS = {
+    env_id: _maker(env_id, factory)
+    for name, factory in FACTORIES.items()
+    for env_id in reversed(task_versions(name))
+}
+CURRENT = [task_versions(name)[-1] for name in FACTORIES]
 PARTS = ("physics", "control", "scene_update", "camera_render", "depth_pipeline", "other")
 
 
@@ -128,7 +146,13 @@ def main() -> None:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--engines", nargs="+", default=list(ENGINES), choices=ENGINES)
-    parser.add_argument("--tasks", nargs="*", default=list(TASKS)[:4], choices=list(TASKS))
+    parser.add_argument(
+        "--tasks",
+        nargs="*",
+        default=CURRENT[:4],
+        choices=list(TASKS),
+        help="default: the newest version of the first four tasks",
+    )
     args = parser.parse_args()
     print(
         f"{'task':30s} {'engine':8s} {'steps/s':>8s} {'sim/wall':>8s} {'sim/cpu':>8s} "

@@ -23,16 +23,15 @@ limit_threads()
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-import piars.envs  # noqa: E402, F401  (registers the tasks)
+from piars.envs import task_versions  # noqa: E402  (and registers the tasks)
 from piars.envs.depth import DepthNoiseParams, DepthRange, add_sensor_noise, process_depth  # noqa: E402
 from piars.envs.physics import ENGINES  # noqa: E402
 from piars.envs.physics.multiray import depth_image_multiray  # noqa: E402
 
+# the newest version of each task (its current camera layout)
 TASKS = [
-    "piars/UnevenSteppingStones-v0",
-    "piars/QuincuncialPiles-v0",
-    "piars/MovingPlatforms-v0",
-    "piars/IndoorNavigation-v0",
+    task_versions(task)[-1]
+    for task in ("UnevenSteppingStones", "QuincuncialPiles", "MovingPlatforms", "IndoorNavigation")
 ]
 
 
