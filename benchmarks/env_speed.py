@@ -32,17 +32,35 @@ limit_threads()
 
 import numpy as np  # noqa: E402
 
-from piars.envs import paper_tasks  # noqa: E402
+from piars.envs import paper_tasks, registered_camera_layout, task_versions  # noqa: E402
 from piars.envs.physics import ENGINES  # noqa: E402
 
-TASKS = {
-    "piars/UnevenSteppingStones-v0": paper_tasks.make_uneven_stepping_stones,
-    "piars/QuincuncialPiles-v0": paper_tasks.make_quincuncial_piles,
-    "piars/MovingPlatforms-v0": paper_tasks.make_moving_platforms,
-    "piars/IndoorNavigation-v0": paper_tasks.make_indoor_navigation,
-    "piars/EasySteppingStones-v0": paper_tasks.make_easy_stepping_stones,
-    "piars/FourStoneCourse-v0": paper_tasks.make_four_stone_course,
+FACTORIES = {
+    "UnevenSteppingStones": paper_tasks.make_uneven_stepping_stones,
+    "QuincuncialPiles": paper_tasks.make_quincuncial_piles,
+    "MovingPlatforms": paper_tasks.make_moving_platforms,
+    "IndoorNavigation": paper_tasks.make_indoor_navigation,
+    "EasySteppingStones": paper_tasks.make_easy_stepping_stones,
+    "FourStoneCourse": paper_tasks.make_four_stone_course,
 }
+
+
+def _maker(env_id: str, factory):
+    """The factory with the id's registered camera layout (the other kwargs are the factory's
+    defaults, as the id's)."""
+    layout = registered_camera_layout(env_id)
+    if layout is None:
+        return factory
+    return lambda **kwargs: factory(camera_layout=layout, **kwargs)
+
+
+# every registered version of each task, the newest (the default) first
+TASKS = {
+    env_id: _maker(env_id, factory)
+    for name, factory in FACTORIES.items()
+    for env_id in reversed(task_versions(name))
+}
+CURRENT = [task_versions(name)[-1] for name in FACTORIES]
 PARTS = ("physics", "control", "scene_update", "camera_render", "depth_pipeline", "other")
 
 
@@ -57,6 +75,7 @@ class Timers:
                 return fn(*args, **kwargs)
             finally:
                 self.totals[name] = self.totals.get(name, 0.0) + time.perf_counter() - t0
+
         return timed
 
 
@@ -80,8 +99,7 @@ class TimedEnv:
         ctrl = env.controller
         ctrl.update = timers.wrap("control", type(ctrl).update.__get__(ctrl))
         for camera in env.cameras:
-            camera.process = timers.wrap("depth_pipeline",
-                                         type(camera).process.__get__(camera))
+            camera.process = timers.wrap("depth_pipeline", type(camera).process.__get__(camera))
 
     def _reset(self, seed=None) -> None:
         saved = dict(self.timers.totals)
@@ -111,22 +129,35 @@ class TimedEnv:
     def result(self) -> dict:
         split = {k: v / self.step_s for k, v in self.timers.totals.items()}
         split["other"] = 1.0 - sum(split.values())
-        return {"steps_per_s": self.steps / self.step_s, "sim_per_wall": self.sim_s / self.step_s,
-                "sim_per_cpu": self.sim_s / self.cpu_s, "reset_s": self.reset_s / self.resets,
-                "split": split}
+        return {
+            "steps_per_s": self.steps / self.step_s,
+            "sim_per_wall": self.sim_s / self.step_s,
+            "sim_per_cpu": self.sim_s / self.cpu_s,
+            "reset_s": self.reset_s / self.resets,
+            "split": split,
+        }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=300, help="policy steps per task and engine")
-    parser.add_argument("--rounds", type=int, default=3,
-                        help="alternating rounds the steps are split into")
+    parser.add_argument(
+        "--rounds", type=int, default=3, help="alternating rounds the steps are split into"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--engines", nargs="+", default=list(ENGINES), choices=ENGINES)
-    parser.add_argument("--tasks", nargs="*", default=list(TASKS)[:4], choices=list(TASKS))
+    parser.add_argument(
+        "--tasks",
+        nargs="*",
+        default=CURRENT[:4],
+        choices=list(TASKS),
+        help="default: the newest version of the first four tasks",
+    )
     args = parser.parse_args()
-    print(f"{'task':30s} {'engine':8s} {'steps/s':>8s} {'sim/wall':>8s} {'sim/cpu':>8s} "
-          f"{'reset s':>8s}  split of step time: " + ", ".join(PARTS))
+    print(
+        f"{'task':30s} {'engine':8s} {'steps/s':>8s} {'sim/wall':>8s} {'sim/cpu':>8s} "
+        f"{'reset s':>8s}  split of step time: " + ", ".join(PARTS)
+    )
     for name in args.tasks:
         timed = {engine: TimedEnv(TASKS[name], engine, args.seed) for engine in args.engines}
         per_round = max(1, args.steps // args.rounds)
@@ -139,23 +170,35 @@ def main() -> None:
             r = results[engine] = timed[engine].result()
             timed[engine].env.close()
             split = "  ".join(f"{k} {100 * r['split'].get(k, 0.0):4.1f}%" for k in PARTS)
-            print(f"{name:30s} {engine:8s} {r['steps_per_s']:8.1f} {r['sim_per_wall']:8.2f} "
-                  f"{r['sim_per_cpu']:8.2f} {r['reset_s']:8.2f}  {split}", flush=True)
+            print(
+                f"{name:30s} {engine:8s} {r['steps_per_s']:8.1f} {r['sim_per_wall']:8.2f} "
+                f"{r['sim_per_cpu']:8.2f} {r['reset_s']:8.2f}  {split}",
+                flush=True,
+            )
         for engine in args.engines:
             r = results[engine]
-            print(f"RESULT task={name} engine={engine} policy_steps_per_s={r['steps_per_s']:.2f} "
-                  f"sim_s_per_wall_s={r['sim_per_wall']:.3f} "
-                  f"sim_s_per_cpu_s={r['sim_per_cpu']:.3f}", flush=True)
+            print(
+                f"RESULT task={name} engine={engine} policy_steps_per_s={r['steps_per_s']:.2f} "
+                f"sim_s_per_wall_s={r['sim_per_wall']:.3f} "
+                f"sim_s_per_cpu_s={r['sim_per_cpu']:.3f}",
+                flush=True,
+            )
         for engine in args.engines:
             per = np.array(rounds[engine])
-            print(f"ROUNDS task={name} engine={engine} sim_s_per_wall_s="
-                  f"{','.join(f'{x:.2f}' for x in per)} median={np.median(per):.3f} "
-                  f"max={per.max():.3f}", flush=True)
+            print(
+                f"ROUNDS task={name} engine={engine} sim_s_per_wall_s="
+                f"{','.join(f'{x:.2f}' for x in per)} median={np.median(per):.3f} "
+                f"max={per.max():.3f}",
+                flush=True,
+            )
         if {"mujoco", "pybullet"} <= set(results):
             m, p = results["mujoco"], results["pybullet"]
-            print(f"RATIO task={name} mujoco_over_pybullet="
-                  f"{m['steps_per_s'] / p['steps_per_s']:.2f} "
-                  f"cpu_ratio={m['sim_per_cpu'] / p['sim_per_cpu']:.2f}", flush=True)
+            print(
+                f"RATIO task={name} mujoco_over_pybullet="
+                f"{m['steps_per_s'] / p['steps_per_s']:.2f} "
+                f"cpu_ratio={m['sim_per_cpu'] / p['sim_per_cpu']:.2f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":
