@@ -232,3 +232,21 @@ def test_piars_starts_from_a_dagger_student_and_evaluates_it(tmp_path):
         runner.iterate()
     summary = evaluate_run(source, episodes=1, seed=3, time_limit_s=0.5, write=False)
     assert summary.episodes == 1 and np.isfinite(summary.distance_mean_m)
+
+
+def test_a_lift_off_that_departs_from_the_stride_weighs_more_per_cm():
+    lifting = torch.tensor([[True, False, False, True], [False, False, False, False]])
+    labels = torch.zeros(2, 20)
+    labels[0, 0] = 0.8   # FR lifts off 6 cm (0.8 x 7.5 cm) past the standing legs' stride
+    labels[0, 9] = 0.0   # RL lifts off on the stride
+    labels[1, 0] = 0.8   # no leg lifts off: no weight changes
+    plain = step_weights(lifting, 20, 10.0)
+    weighted = step_weights(lifting, 20, 10.0, labels, stride_change_weight=0.5)
+    assert weighted[0, 0] == pytest.approx(10.0 * (1 + 0.5 * 6.0))
+    assert weighted[0, 12] == weighted[0, 0]          # FR's swing height too
+    assert weighted[0, 9] == pytest.approx(10.0)      # RL: on the stride
+    assert torch.equal(weighted[0, [3, 6]], plain[0, [3, 6]])  # standing legs: 1
+    assert torch.equal(weighted[1], plain[1])
+    assert torch.equal(step_weights(lifting, 20, 10.0, labels, 0.0), plain)
+    with pytest.raises(ConfigError, match="stride_change_weight"):
+        DAggerConfig(stride_change_weight=-1.0).validate()

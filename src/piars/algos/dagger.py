@@ -97,6 +97,8 @@ class DAggerConfig:
     learning_rate: float = 3e-4         # Adam
     max_grad_norm: float | None = 10.0  # clip the global gradient norm; None: no clipping
     liftoff_weight: float = 10.0        # weight of a leg's entries on its lift-off steps
+    stride_change_weight: float = 0.0   # ... times 1 + this per cm that the teacher's lift-off
+                                        # foothold x departs from its standing legs' stride
     obs_clip: float | None = NORMALIZER_CLIP  # clip normalised observations; None: no clip
 
     def validate(self) -> None:
@@ -127,6 +129,9 @@ class DAggerConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"dagger.{name}={value} must be a positive number")
+        if not (math.isfinite(self.stride_change_weight) and self.stride_change_weight >= 0):
+            raise ConfigError(f"dagger.stride_change_weight={self.stride_change_weight} must "
+                              "be a number >= 0")
         for name in ("max_grad_norm", "obs_clip"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
@@ -137,15 +142,32 @@ class DAggerConfig:
         return max(self.beta_min, self.beta_first * self.beta_decay ** (round_ - 1))
 
 
-def step_weights(lifting: torch.Tensor, action_dim: int, liftoff_weight: float
+def step_weights(lifting: torch.Tensor, action_dim: int, liftoff_weight: float,
+                 labels: torch.Tensor | None = None, stride_change_weight: float = 0.0
                  ) -> torch.Tensor:
     """(B, 4) lift-off flags -> (B, action_dim) loss weights: ``liftoff_weight`` on a leg's
-    foothold and swing-height entries at the steps it lifts off, 1 elsewhere."""
+    foothold and swing-height entries at the steps it lifts off, 1 elsewhere.
+
+    With ``stride_change_weight`` > 0 and the (B, action_dim) ``labels``, a lifting leg's
+    weight is further multiplied by 1 + stride_change_weight * d, d the centimetres between
+    its labelled foothold x and the mean labelled x of the legs not lifting at that step. The
+    oracle labels those with the stride the velocity asks for, and departs from it only where
+    the terrain forces a longer or shorter step: those few lift-offs decide a crossing, and a
+    squared error over all steps alike fits them least (docs/DAGGER.md)."""
     weights = torch.ones(lifting.shape[0], action_dim)
+    lift_weight = torch.full(lifting.shape, float(liftoff_weight))
+    if stride_change_weight > 0.0 and labels is not None:
+        x = labels[:, list(FOOTHOLD_X_ACTIONS)]  # normalised: 2 units span the x range
+        standing = (~lifting).float()
+        count = standing.sum(dim=1, keepdim=True)
+        stride = (x * standing).sum(dim=1, keepdim=True) / count.clamp(min=1.0)
+        change_cm = (x - stride).abs() * (0.5 * FOOTHOLD_X_RANGE_M * 100.0)
+        change_cm = torch.where(count > 0, change_cm, torch.zeros_like(change_cm))
+        lift_weight = lift_weight * (1.0 + stride_change_weight * change_cm)
     for leg, entries in enumerate(LEG_ACTIONS):
         for entry in entries:
             if entry < action_dim:
-                weights[:, entry] = torch.where(lifting[:, leg], liftoff_weight, 1.0)
+                weights[:, entry] = torch.where(lifting[:, leg], lift_weight[:, leg], 1.0)
     return weights
 
 
@@ -298,7 +320,8 @@ class DAgger:
                 prepared = self._prepared(batch["obs"])
                 labels = torch.from_numpy(batch["labels"])
                 lifting = torch.from_numpy(batch["lifting"])
-                weights = step_weights(lifting, self.action_dim, d.liftoff_weight)
+                weights = step_weights(lifting, self.action_dim, d.liftoff_weight, labels,
+                                       d.stride_change_weight)
                 z = self.policy.encoder.encode_prepared(prepared)
                 features = torch.cat([z, prepared["proprio"]], dim=-1)
                 loss, parts = imitation_loss(head, features, labels, weights)
