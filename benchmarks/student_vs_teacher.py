@@ -13,6 +13,10 @@ course (how it ended, where, the last forced lift-off before the end) and the su
     RESULT forced_liftoffs=<n> forced_error_mm=<mean |student - oracle|> forced_shortfall=<mean
     share of the departure the student leaves out> ordinary_liftoffs=<n> ordinary_error_mm=<mean>
 With --verbose, every lift-off of the last 40 steps of a course that was not crossed.
+
+`--dataset-of DAGGER_RUN` instead counts the forced lift-offs among the labels of a DAgger run's
+aggregated dataset (at its newest checkpoint), and how far they depart:
+    RESULT liftoffs=<n> forced_share=<share> departure_cm_p50=<> p90=<> p95=<> p99=<>
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ def foothold_x_m(normalised: np.ndarray) -> np.ndarray:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("run_dir")
+    p.add_argument("run_dir", nargs="?", help="the student's run folder")
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--courses", type=int, nargs="*", default=None,
                    help="indices of the courses to run (default: the first --episodes)")
@@ -49,7 +53,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--time-limit-s", type=float, default=40.0)
     p.add_argument("--forced-cm", type=float, default=2.0)
     p.add_argument("--verbose", action="store_true")
+    p.add_argument("--dataset-of", default=None, metavar="DAGGER_RUN",
+                   help="count the forced lift-offs in this DAgger run's dataset instead")
     args = p.parse_args(argv)
+    if args.dataset_of is not None:
+        return dataset_departures(args.dataset_of, args.forced_cm)
+    if args.run_dir is None:
+        p.error("RUN_DIR: the student's run folder (or --dataset-of DAGGER_RUN)")
     courses = args.courses if args.courses else list(range(args.episodes))
     if not courses or min(courses) < 0:
         p.error("--courses/--episodes: at least one course, indices >= 0")
@@ -107,6 +117,27 @@ def main(argv: list[str] | None = None) -> int:
     print(f"RESULT forced_liftoffs={len(forced_err)} forced_error_mm={mean(forced_err) * 1e3:.1f} "
           f"forced_shortfall={mean(forced_short):.2f} ordinary_liftoffs={len(ordinary_err)} "
           f"ordinary_error_mm={mean(ordinary_err) * 1e3:.1f}")
+    return 0
+
+
+def dataset_departures(run_dir: str, forced_cm: float) -> int:
+    """The departures from the stride of every labelled lift-off in a DAgger run's dataset."""
+    from piars.experiment.checkpoint import latest_checkpoint, load_checkpoint
+
+    payload = load_checkpoint(latest_checkpoint(run_dir), "dagger", side=True)
+    replay = payload["state"]["algorithm"]["replay"]
+    # the stored rows (an episode's last observation has no label and no lift-off)
+    labels = np.asarray(replay["actions"])[:, list(FOOTHOLD_X_ACTIONS)]
+    lifting = np.asarray(replay["lifting"], bool)
+    x = foothold_x_m(labels)
+    standing = ~lifting
+    count = standing.sum(axis=1)
+    stride = np.where(count > 0, (x * standing).sum(axis=1) / np.maximum(count, 1), np.nan)
+    departure_cm = np.abs(x - stride[:, None])[lifting & (count > 0)[:, None]] * 100.0
+    q = np.quantile(departure_cm, [0.5, 0.9, 0.95, 0.99])
+    print(f"RESULT liftoffs={departure_cm.size} "
+          f"forced_share={float((departure_cm > forced_cm).mean()):.3f} "
+          f"departure_cm_p50={q[0]:.2f} p90={q[1]:.2f} p95={q[2]:.2f} p99={q[3]:.2f}")
     return 0
 
 
