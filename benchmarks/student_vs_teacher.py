@@ -29,13 +29,15 @@ from piars.runtime.threads import limit_threads
 limit_threads()
 
 import numpy as np  # noqa: E402
+import torch  # noqa: E402
 
-from piars.algos.dagger import FOOTHOLD_X_ACTIONS  # noqa: E402
-from piars.envs.oracle import SteppingStoneOracle  # noqa: E402
+from piars.algos.dagger import FOOTHOLD_X_ACTIONS, stride_departures_cm  # noqa: E402
+from piars.envs.oracle import ACTION_HIGH, ACTION_LOW, SteppingStoneOracle  # noqa: E402
+from piars.experiment.checkpoint import latest_checkpoint, load_checkpoint  # noqa: E402
 from piars.experiment.evaluate import episode_seeds, task_env_args  # noqa: E402
 from piars.experiment.run_folder import load_trained_policy, make_policy_env  # noqa: E402
 
-X_LOW_M, X_SPAN_M = -0.05, 0.15  # the foothold x range, -0.05 .. 0.1 m at -1 .. 1
+X_LOW_M, X_SPAN_M = ACTION_LOW[0], ACTION_HIGH[0] - ACTION_LOW[0]  # the foothold x range
 
 
 def foothold_x_m(normalised: np.ndarray) -> np.ndarray:
@@ -122,18 +124,14 @@ def main(argv: list[str] | None = None) -> int:
 
 def dataset_departures(run_dir: str, forced_cm: float) -> int:
     """The departures from the stride of every labelled lift-off in a DAgger run's dataset."""
-    from piars.experiment.checkpoint import latest_checkpoint, load_checkpoint
-
     payload = load_checkpoint(latest_checkpoint(run_dir), "dagger", side=True)
     replay = payload["state"]["algorithm"]["replay"]
     # the stored rows (an episode's last observation has no label and no lift-off)
-    labels = np.asarray(replay["actions"])[:, list(FOOTHOLD_X_ACTIONS)]
     lifting = np.asarray(replay["lifting"], bool)
-    x = foothold_x_m(labels)
-    standing = ~lifting
-    count = standing.sum(axis=1)
-    stride = np.where(count > 0, (x * standing).sum(axis=1) / np.maximum(count, 1), np.nan)
-    departure_cm = np.abs(x - stride[:, None])[lifting & (count > 0)[:, None]] * 100.0
+    departures = stride_departures_cm(torch.as_tensor(np.asarray(replay["actions"])),
+                                      torch.as_tensor(lifting)).numpy()
+    has_standing = (~lifting).any(axis=1)
+    departure_cm = np.abs(departures)[lifting & has_standing[:, None]]
     q = np.quantile(departure_cm, [0.5, 0.9, 0.95, 0.99])
     print(f"RESULT liftoffs={departure_cm.size} "
           f"forced_share={float((departure_cm > forced_cm).mean()):.3f} "

@@ -142,6 +142,18 @@ class DAggerConfig:
         return max(self.beta_min, self.beta_first * self.beta_decay ** (round_ - 1))
 
 
+def stride_departures_cm(labels: torch.Tensor, lifting: torch.Tensor) -> torch.Tensor:
+    """(B, action_dim) labels and (B, 4) lift-off flags -> (B, 4): how far each leg's labelled
+    foothold x lies past (+) or short of (-) the stride, the mean labelled x of the legs not
+    lifting off at that step, in cm; 0 at a step where every leg lifts off."""
+    x = labels[:, list(FOOTHOLD_X_ACTIONS)]  # normalised: 2 units span the x range
+    standing = (~lifting).float()
+    count = standing.sum(dim=1, keepdim=True)
+    stride = (x * standing).sum(dim=1, keepdim=True) / count.clamp(min=1.0)
+    departure_cm = (x - stride) * (0.5 * FOOTHOLD_X_RANGE_M * 100.0)
+    return torch.where(count > 0, departure_cm, torch.zeros_like(departure_cm))
+
+
 def step_weights(lifting: torch.Tensor, action_dim: int, liftoff_weight: float,
                  labels: torch.Tensor | None = None, stride_change_weight: float = 0.0
                  ) -> torch.Tensor:
@@ -150,19 +162,14 @@ def step_weights(lifting: torch.Tensor, action_dim: int, liftoff_weight: float,
 
     With ``stride_change_weight`` > 0 and the (B, action_dim) ``labels``, a lifting leg's
     weight is further multiplied by 1 + stride_change_weight * d, d the centimetres between
-    its labelled foothold x and the mean labelled x of the legs not lifting at that step. The
-    oracle labels those with the stride the velocity asks for, and departs from it only where
-    the terrain forces a longer or shorter step: those few lift-offs decide a crossing, and a
+    its labelled foothold x and the stride (`stride_departures_cm`). The oracle labels the
+    standing legs with the stride the velocity asks for, and departs from it only where the
+    terrain forces a longer or shorter step: those few lift-offs decide a crossing, and a
     squared error over all steps alike fits them least (docs/DAGGER.md)."""
     weights = torch.ones(lifting.shape[0], action_dim)
     lift_weight = torch.full(lifting.shape, float(liftoff_weight))
     if stride_change_weight > 0.0 and labels is not None:
-        x = labels[:, list(FOOTHOLD_X_ACTIONS)]  # normalised: 2 units span the x range
-        standing = (~lifting).float()
-        count = standing.sum(dim=1, keepdim=True)
-        stride = (x * standing).sum(dim=1, keepdim=True) / count.clamp(min=1.0)
-        change_cm = (x - stride).abs() * (0.5 * FOOTHOLD_X_RANGE_M * 100.0)
-        change_cm = torch.where(count > 0, change_cm, torch.zeros_like(change_cm))
+        change_cm = stride_departures_cm(labels, lifting).abs()
         lift_weight = lift_weight * (1.0 + stride_change_weight * change_cm)
     for leg, entries in enumerate(LEG_ACTIONS):
         for entry in entries:

@@ -45,9 +45,9 @@ def shipped_for(env_id: str, root: Path | None = None) -> list[str]:
     policy of its camera layout, or else of the task's first layout (``-v0``), then the
     task's distilled student (``<task>_student``, docs/DAGGER.md), where they are shipped."""
     names = available(root)
-    searched = [n for n in (pretrained_name(env_id),
-                            pretrained_name(env_id.rsplit("-v", 1)[0] + "-v0")) if n in names]
-    student = pretrained_name(env_id.rsplit("-v", 1)[0] + "-v0") + "_student"
+    first_layout = pretrained_name(env_id.rsplit("-v", 1)[0] + "-v0")
+    searched = [n for n in (pretrained_name(env_id), first_layout) if n in names]
+    student = first_layout + "_student"
     return searched[:1] + ([student] if student in names else [])
 
 
