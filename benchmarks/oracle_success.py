@@ -2,19 +2,22 @@
 action 0, per engine.
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/oracle_success.py --episodes 50 --engine mujoco \
-        --policies oracle sensor_oracle action0
+        --policies oracle sensor_oracle image_oracle action0
 
 Runs each policy on each course for N episodes (seeds 0..N-1, or with `--final-courses SEED`
 the campaign's final evaluation courses `piars.experiment.evaluate.episode_seeds(SEED, N)`;
 the same terrains for every policy and engine) and prints the success rate, the mean final x,
 the termination reasons and the mean episode length, then one line per course, engine and
 policy:
-    RESULT course=<id> engine=<name> policy=<oracle|sensor_oracle|action0> success=<x>
+    RESULT course=<id> engine=<name> policy=<oracle|sensor_oracle|image_oracle|action0> success=<x>
         mean_final_x=<m> cpu_s_per_sim_s=<x>
 (the last on the same line: CPU seconds of this process per simulated second).
 `sensor_oracle` is the oracle's planner limited to what the course id's cameras see in their
 current frames (`piars.envs.oracle.SensorLimitedOracle`; -v0 and -v1 ids differ in the camera
-layout): it says whether a policy that sees these frames could cross. Dynamics randomisation
+layout): it says whether a policy that sees these frames could cross. `image_oracle` plans on
+the policy's own 24x32 images instead (`piars.envs.oracle.ImageLimitedOracle`: each query
+answered by the nearest pixel's back-projected point, the legs' pixels left out): beside
+`sensor_oracle` it says what the images' resolution costs. Dynamics randomisation
 stays on (the training default); the env's own cameras are off (the sensor oracle renders the
 layout's rays itself, without the sensor noise and pipeline that no policy here reads).
 `--friction-cone pyramid|cone` overrides each engine's default (`PhysicsSettings.friction_cone`:
@@ -40,6 +43,7 @@ import numpy as np  # noqa: E402
 from piars.envs import paper_tasks, registered_camera_layout  # noqa: E402
 from piars.envs.locomotion_env import LocomotionEnvConfig  # noqa: E402
 from piars.envs.oracle import (  # noqa: E402
+    ImageLimitedOracle,
     NOMINAL_FOOTHOLDS_XY,
     OracleParams,
     SensorLimitedOracle,
@@ -64,7 +68,7 @@ _FACTORIES = {
 }
 COURSES = {f"piars/{name}-{version}": make for name, make in _FACTORIES.items()
            for version in ("v0", "v1")}
-POLICIES = ("oracle", "sensor_oracle", "action0")
+POLICIES = ("oracle", "sensor_oracle", "image_oracle", "action0")
 
 
 def sensor_cameras(course: str, front_pitch_deg: float | None = None,
@@ -92,11 +96,12 @@ def sensor_cameras(course: str, front_pitch_deg: float | None = None,
     return front, belly
 
 
-class ExplainedSensorOracle(SensorLimitedOracle):
-    """The sensor-limited oracle noting every foothold it plans: the leg, where it lies from the
-    base (x, y in the yaw frame), whether the current frames saw it, the height planned and the
-    true ground there (-inf: a gap). The first foothold planned on ground that is not there, or
-    not within 1 cm of the planned height, is what a loss starts with (`first_wrong_foothold`).
+class _ExplainingOracle:
+    """Mixed into an oracle limited to what the cameras show: it notes every foothold it plans:
+    the leg, where it lies from the base (x, y in the yaw frame), whether the current frames saw
+    it, the height planned and the true ground there (-inf: a gap). The first foothold planned
+    on ground that is not there, or not within 1 cm of the planned height, is what a loss
+    starts with (`first_wrong_foothold`).
     """
 
     def __init__(self, params: OracleParams | None = None, cameras=None) -> None:
@@ -130,13 +135,30 @@ class ExplainedSensorOracle(SensorLimitedOracle):
         return None
 
 
+class ExplainedSensorOracle(_ExplainingOracle, SensorLimitedOracle):
+    """The sensor-limited oracle noting its footholds."""
+
+
+class ExplainedImageOracle(_ExplainingOracle, ImageLimitedOracle):
+    """The image-limited oracle noting its footholds."""
+
+    def __init__(self, params: OracleParams | None = None, cameras=None,
+                 reach: float = 0.75) -> None:
+        super().__init__(params, cameras=cameras)
+        self.reach = float(reach)
+
+
 def make_policy(name: str, course: str, cameras: tuple[DepthCamera, ...],
-                params: OracleParams | None = None, explain: bool = False):
+                params: OracleParams | None = None, explain: bool = False,
+                image_reach: float = 0.75):
     """``act(env)`` for a policy name; the sensor oracle sees through ``cameras``; both
     oracles plan with ``params`` (None: the defaults). ``explain``: the sensor oracle notes
     its footholds (`ExplainedSensorOracle`)."""
     if name == "oracle":
         return SteppingStoneOracle(params).act
+    if name == "image_oracle":
+        make = ExplainedImageOracle if explain else ImageLimitedOracle
+        return make(params, cameras=cameras, reach=image_reach).act
     if name == "sensor_oracle":
         make = ExplainedSensorOracle if explain else SensorLimitedOracle
         return make(params, cameras=cameras).act
@@ -151,7 +173,7 @@ def run(make, policy, seeds: list[int], engine: str, verbose: bool = False,
     reasons: collections.Counter = collections.Counter()
     causes: collections.Counter = collections.Counter()
     explainer = getattr(policy, "__self__", None)
-    explainer = explainer if isinstance(explainer, ExplainedSensorOracle) else None
+    explainer = explainer if isinstance(explainer, _ExplainingOracle) else None
     successes, distances, lengths = 0, [], []
     cpu0 = time.process_time()
     for seed in seeds:
@@ -218,16 +240,24 @@ def main() -> None:
                         help="both oracles: how far ahead the speed planner checks landings "
                              f"(default {OracleParams.plan_horizon_s})")
     parser.add_argument("--explain-losses", action="store_true",
-                        help="sensor_oracle only: what each lost course starts with (the first "
+                        help="sensor_oracle and image_oracle: what each lost course starts with (the first "
                              "foothold planned on ground not as planned: front or hind, seen "
                              "or not)")
+    parser.add_argument("--safety-margin-m", type=float, default=None,
+                        help="both oracles: how far inside an edge a toe centre must land "
+                             f"(default {OracleParams.safety_margin_m})")
+    parser.add_argument("--image-reach", type=float, default=0.75,
+                        help="image_oracle only: how far from a pixel's point its height counts, "
+                             "in pixel spacings (DepthImageTerrain's reach)")
     parser.add_argument("--friction-cone", choices=["pyramid", "cone"], default=None,
                         help="default: the engine's (MuJoCo elliptic cone, Bullet pyramid)")
     parser.add_argument("--time-step-s", type=float, default=None,
                         help="physics time step (default: the engine's, ENGINE_TIME_STEP_S)")
     args = parser.parse_args()
-    params = (None if args.plan_horizon_s is None
-              else OracleParams(plan_horizon_s=args.plan_horizon_s))
+    changed = {name: value for name, value in (("plan_horizon_s", args.plan_horizon_s),
+                                                ("safety_margin_m", args.safety_margin_m))
+               if value is not None}
+    params = OracleParams(**changed) if changed else None
     seeds = (list(range(args.seed, args.seed + args.episodes)) if args.final_courses is None
              else episode_seeds(args.final_courses, args.episodes))
     for course in args.courses:
@@ -236,7 +266,8 @@ def main() -> None:
                 t0 = time.perf_counter()
                 cameras = sensor_cameras(course, args.front_pitch_deg, args.belly_mount_x_m,
                                          args.front_mount_m, args.camera_layout)
-                policy = make_policy(name, course, cameras, params, args.explain_losses)
+                policy = make_policy(name, course, cameras, params, args.explain_losses,
+                                     args.image_reach)
                 result = run(COURSES[course], policy, seeds, engine, args.verbose,
                              args.friction_cone, args.time_step_s)
                 print(f"{course:30s} {engine:8s} {name:13s} episodes {args.episodes:3d}  success "

@@ -23,7 +23,7 @@ cruise speed falls off near the stone so that the robot stops with its feet cent
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -33,10 +33,20 @@ from piars.envs.control.controller import (
     ACTION_LOW,
     NOMINAL_FOOTHOLDS_XY,
 )
-from piars.envs.terrain_view import DepthFrame, Terrain, TrueTerrain, VisibleTerrain
+from piars.envs.terrain_view import (
+    DepthFrame,
+    DepthImageTerrain,
+    Terrain,
+    TrueTerrain,
+    VisibleTerrain,
+    policy_image_frame,
+)
 from piars.errors import ConfigError
 
 _MID = 0.5 * (ACTION_LOW + ACTION_HIGH)
+# A pixel of the policy's image nearer by this with the robot rendered than without shows
+# (part of) the robot.
+ROBOT_PIXEL_DEPTH_M = 0.01
 _HALF = 0.5 * (ACTION_HIGH - ACTION_LOW)
 
 
@@ -267,7 +277,7 @@ class SensorLimitedOracle(SteppingStoneOracle):
     def __init__(self, params: OracleParams | None = None, cameras=None) -> None:
         super().__init__(params)
         self.cameras = None if cameras is None else tuple(cameras)
-        self.last_terrain: VisibleTerrain | None = None
+        self.last_terrain: Terrain | None = None
 
     def frames(self, env) -> list[DepthFrame]:
         """The current frame of every camera, rendered at the robot's pose."""
@@ -290,6 +300,55 @@ class SensorLimitedOracle(SteppingStoneOracle):
     def _terrain(self, env, stance_height_m: float) -> Terrain:
         self.last_terrain = VisibleTerrain(env.unwrapped.scene, self.frames(env),
                                            stance_height_m)
+        return self.last_terrain
+
+
+class ImageLimitedOracle(SensorLimitedOracle):
+    """The oracle's planner on the policy's own 24x32 depth images (before sensor noise).
+
+    The terrain (`piars.envs.terrain_view.DepthImageTerrain`) is the images' pixels
+    back-projected to points, each query answered by the nearest one: a foothold is placed no
+    better than the images resolve. Beside the sensor-limited oracle, which reads true heights
+    wherever a ray reaches, it separates what the cameras' view allows from what the images'
+    resolution allows. The stance height still comes from the feet (as the policy's
+    proprioception gives the body's height over them).
+
+    One choice of its own: its safe-surface test asks the probes' heights to agree within 1 mm
+    like the oracle's; on a flat top every pixel's point agrees to float precision, and a pixel
+    straddling an edge (between two surfaces) fails it, which is the point.
+    ``reach``: how far from a pixel's point its height counts, in pixel spacings
+    (`DepthImageTerrain`).
+    """
+
+    def __init__(self, params: OracleParams | None = None, cameras=None,
+                 reach: float = 0.75) -> None:
+        super().__init__(params, cameras)
+        self.reach = float(reach)
+
+    def image_frames(self, env) -> list[DepthFrame]:
+        """Each camera's current frame as the policy's image (no sensor noise), with the
+        pixels that show the robot's own legs marked as seeing nothing: the legs still hide
+        the ground behind them, but their points are not ground (a policy learns that; the
+        planner would take a toe for a stone)."""
+        base_env = env.unwrapped
+        cameras = self.cameras if self.cameras is not None else tuple(base_env.cameras)
+        images = []
+        for frame, camera in zip(self.frames(env), cameras, strict=True):
+            image = policy_image_frame(frame.view, frame.depth_m, camera.depth_range)
+            if frame.view.sees_robot:
+                ground_only = replace(frame.view, sees_robot=False)
+                without = policy_image_frame(ground_only,
+                                             base_env.world.depth_image(ground_only),
+                                             camera.depth_range)
+                robot = image.depth_m < without.depth_m - ROBOT_PIXEL_DEPTH_M
+                image.depth_m[robot] = image.range_far_m
+            images.append(image)
+        return images
+
+    def _terrain(self, env, stance_height_m: float) -> Terrain:
+        self.last_terrain = DepthImageTerrain(self.image_frames(env), stance_height_m,
+                                              self.reach, layout=getattr(env.unwrapped.scene, "layout",
+                                                             None))
         return self.last_terrain
 
 

@@ -9,6 +9,13 @@ there, or -inf over a gap (the scene's ``ground_height_m``).
   within the camera's range. Elsewhere the ground is assumed at ``assumed_height_m`` (the height
   the stance feet stand on). The sensor-limited oracle plans on it, so that what it crosses says
   what a policy that sees these frames, and keeps no earlier one, could cross.
+- :class:`DepthImageTerrain` knows only what the policy's own images say: the 24x32 images of
+  the depth pipeline, each pixel back-projected to one point of ground. Where
+  :class:`VisibleTerrain` reads the true height of any seen point, this one reads the height of
+  the nearest pixel's point, so an edge is placed no better than a pixel's footprint and a pixel
+  that straddles an edge (the pipeline averages 2x2 rendered pixels) gives a height between the
+  two surfaces. The image-limited oracle plans on it: what it crosses says what the images'
+  resolution allows.
 
 The visibility test: for the pixel a point projects to, the pixel's ray meets the horizontal
 plane at the point's height at planar depth t; the point is seen when the rendered depth of that
@@ -22,10 +29,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
+from scipy.spatial import cKDTree
 
+from piars.envs.depth import DepthRange, process_depth
 from piars.envs.physics.world import DepthView
 
 # A ray that reaches a surface within this of the plane crossing counts as reaching it: the
@@ -111,6 +121,20 @@ class DepthFrame:
         return (inside & descending & (t_plane >= view.near_m) & (t_plane <= self.range_far_m)
                 & (rendered >= t_plane - SEEN_DEPTH_TOLERANCE_M))
 
+    def pixel_rays_world(self) -> np.ndarray:
+        """(H*W, 3) the ray through each pixel's centre, scaled to unit forward component (so
+        that eye + planar depth x ray is the pixel's point), rows top to bottom."""
+        view = self.view
+        u = (2.0 * (np.arange(view.width_px) + 0.5) / view.width_px - 1.0) * self._tan_x
+        v = (1.0 - 2.0 * (np.arange(view.height_px) + 0.5) / view.height_px) * self._tan_y
+        uu, vv = np.meshgrid(u, v)  # (H, W)
+        return (uu.reshape(-1, 1) * self._axes[0] + vv.reshape(-1, 1) * self._axes[1]
+                + self._axes[2])
+
+    @property
+    def eye_world(self) -> np.ndarray:
+        return self._eye
+
 
 class VisibleTerrain:
     """The scene where the current frames see it; ``assumed_height_m`` everywhere else."""
@@ -142,3 +166,94 @@ class VisibleTerrain:
     def heights_m(self, x_world: np.ndarray, y_world: np.ndarray) -> np.ndarray:
         seen, true = self._seen_and_true(x_world, y_world)
         return np.where(seen, true, self.assumed_height_m)
+
+
+def policy_image_frame(view: DepthView, raw_depth_m: np.ndarray, depth_range: DepthRange
+                       ) -> DepthFrame:
+    """The frame the policy sees: a rendered frame through the depth pipeline (clip, in-paint,
+    area down-sample to 24x32), with the view's resolution set to the image's. Down-sampling by
+    an integer factor keeps each output pixel's centre ray the centre of its block."""
+    image = process_depth(raw_depth_m, depth_range)
+    small = replace(view, width_px=image.shape[1], height_px=image.shape[0])
+    return DepthFrame(small, image, depth_range.far_m)
+
+
+class DepthImageTerrain:
+    """The ground as the policy's images give it, and nothing more.
+
+    Every pixel of every frame becomes one sample: its point (the eye plus planar depth times
+    its centre ray). A point more than ``gap_drop_m`` below the stance level is a ray that fell
+    through a gap: the sample is a gap (-inf) where the ray crossed the stance level. A point
+    more than ``gap_drop_m`` above it is nothing a foot stands on: no sample. A pixel at the
+    range limit saw nothing: no sample. A query reads the sample nearest in (x, y) if it lies
+    within that sample's reach (``reach`` times the spacing between neighbouring pixels' rays
+    where they cross the stance level, 1.5-2.5 cm where the -v1 cameras see the front feet land,
+    more farther out: 0.75 covers the pixel's own footprint, more fills holes from the nearest
+    pixel as a network would interpolate), else ``assumed_height_m`` (unseen). ``gap_drop_m`` = 0.1 m separates the
+    courses' stones (within 7 cm of each other) from the floor under the gaps (13-20 cm below
+    any stone).
+    """
+
+    fixed = False
+
+    def __init__(self, frames: Sequence[DepthFrame], assumed_height_m: float,
+                 reach: float = 0.75, gap_drop_m: float = 0.1, layout=None) -> None:
+        if not reach > 0.0 or not gap_drop_m > 0.0:
+            raise ValueError(f"DepthImageTerrain: reach and gap_drop_m must be > 0, got {reach}, "
+                             f"{gap_drop_m}")
+        self.layout = layout
+        self.assumed_height_m = float(assumed_height_m)
+        xy, z, radius = [], [], []
+        for frame in frames:
+            rays = frame.pixel_rays_world()
+            eye = frame.eye_world
+            depth = frame.depth_m.reshape(-1)
+            points = eye + depth[:, None] * rays
+            # where each pixel's ray crosses the stance level (rays that never do: no footprint)
+            descending = rays[:, 2] < -1e-9
+            t_level = np.where(descending, (self.assumed_height_m - eye[2])
+                               / np.where(descending, rays[:, 2], -1.0), np.nan)
+            crossing = eye[:2] + t_level[:, None] * rays[:, :2]
+            footprint = reach * _neighbour_spacing(crossing, frame.depth_m.shape)
+            returned = (depth < frame.range_far_m - 1e-4) & np.isfinite(footprint)
+            fell = returned & (points[:, 2] < self.assumed_height_m - gap_drop_m)
+            surface = returned & ~fell & (points[:, 2] <= self.assumed_height_m + gap_drop_m)
+            xy += [points[surface, :2], crossing[fell]]
+            z += [points[surface, 2], np.full(int(fell.sum()), -math.inf)]
+            radius += [footprint[surface], footprint[fell]]
+        self.samples_xy = np.concatenate(xy) if xy else np.zeros((0, 2))
+        self.samples_z = np.concatenate(z) if z else np.zeros(0)
+        self.samples_radius_m = np.concatenate(radius) if radius else np.zeros(0)
+        self._tree = cKDTree(self.samples_xy) if self.samples_z.size else None
+
+    def _nearest(self, x_world, y_world) -> tuple[np.ndarray, np.ndarray, tuple]:
+        """(found, index) of each point's nearest sample, flat, and the points' shape."""
+        x = np.asarray(x_world, dtype=np.float64)
+        y = np.asarray(y_world, dtype=np.float64)
+        if self._tree is None:
+            return np.zeros(x.size, dtype=bool), np.zeros(x.size, dtype=np.intp), x.shape
+        distance, index = self._tree.query(np.stack([x.ravel(), y.ravel()], axis=1))
+        index = np.minimum(index, self.samples_z.size - 1)  # (inf distance: index = n)
+        return distance <= self.samples_radius_m[index], index, x.shape
+
+    def seen(self, x_world: np.ndarray, y_world: np.ndarray) -> np.ndarray:
+        """Whether some pixel's footprint covers each point."""
+        found, _, shape = self._nearest(x_world, y_world)
+        return found.reshape(shape)
+
+    def heights_m(self, x_world: np.ndarray, y_world: np.ndarray) -> np.ndarray:
+        found, index, shape = self._nearest(x_world, y_world)
+        heights = np.full(found.size, self.assumed_height_m)
+        heights[found] = self.samples_z[index[found]]
+        return heights.reshape(shape)
+
+
+def _neighbour_spacing(points_xy: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(H*W,) the larger of the distances to the next pixel's point along a row and along a
+    column (the last row and column use the previous one's); NaN where a point is NaN."""
+    grid = points_xy.reshape(shape[0], shape[1], 2)
+    along_rows = np.linalg.norm(np.diff(grid, axis=0), axis=2)  # (H-1, W)
+    along_cols = np.linalg.norm(np.diff(grid, axis=1), axis=2)  # (H, W-1)
+    rows = np.concatenate([along_rows, along_rows[-1:]], axis=0)
+    cols = np.concatenate([along_cols, along_cols[:, -1:]], axis=1)
+    return np.maximum(rows, cols).reshape(-1)
