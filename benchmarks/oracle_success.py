@@ -43,8 +43,8 @@ import numpy as np  # noqa: E402
 from piars.envs import paper_tasks, registered_camera_layout  # noqa: E402
 from piars.envs.locomotion_env import LocomotionEnvConfig  # noqa: E402
 from piars.envs.oracle import (  # noqa: E402
-    ImageLimitedOracle,
     NOMINAL_FOOTHOLDS_XY,
+    ImageLimitedOracle,
     OracleParams,
     SensorLimitedOracle,
     SteppingStoneOracle,
@@ -240,9 +240,9 @@ def main() -> None:
                         help="both oracles: how far ahead the speed planner checks landings "
                              f"(default {OracleParams.plan_horizon_s})")
     parser.add_argument("--explain-losses", action="store_true",
-                        help="sensor_oracle and image_oracle: what each lost course starts with (the first "
-                             "foothold planned on ground not as planned: front or hind, seen "
-                             "or not)")
+                        help="sensor_oracle and image_oracle: what each lost course starts "
+                             "with (the first foothold planned on ground not as planned: front "
+                             "or hind, seen or not)")
     parser.add_argument("--safety-margin-m", type=float, default=None,
                         help="both oracles: how far inside an edge a toe centre must land "
                              f"(default {OracleParams.safety_margin_m})")

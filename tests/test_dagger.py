@@ -7,7 +7,7 @@ import torch
 
 from piars.algos.dagger import DAggerConfig, imitation_loss, step_weights
 from piars.config import load_config
-from piars.envs.oracle import SteppingStoneOracle
+from piars.envs.oracle import OracleParams, SteppingStoneOracle
 from piars.errors import ConfigError
 from piars.experiment.runner import Runner
 from piars.nets.head import PolicyHead, bin_centres, decode_bins, two_hot
@@ -67,6 +67,37 @@ def test_a_teacher_rollout_is_the_oracle_reading_the_workers_env():
     assert not s.teacher_acted.any() and s.labels.shape == (by_student.steps, 20)
     np.testing.assert_array_equal(s.actions[0], np.zeros(20, np.float32))  # the zero head
     assert not np.array_equal(s.labels, s.actions)
+
+
+def test_the_teachers_safety_margin_reaches_the_workers_oracle():
+    """dagger.teacher_safety_margin_m: the labels are those of an oracle keeping its toes that
+    far inside the edges (a wider margin than the default moves some footholds)."""
+    seed = 12345
+    labels = {}
+    for margin in (None, 0.02):
+        # 4 s: the robot reaches the first gap's edge
+        longer = ["env.kwargs.time_limit_s=4.0", "env.max_episode_steps=80"]
+        cfg = tiny(*longer, *([] if margin is None
+                              else [f"dagger.teacher_safety_margin_m={margin}"]))
+        with Runner(cfg) as runner:
+            algo = runner.algorithm
+            (result,) = algo.run([RolloutSpec(0, 0, -1, seed, train=True, record=True,
+                                              beta=1.0, mix_seed=1)])
+            env = algo.backend.worker.env
+            params = None if margin is None else OracleParams(safety_margin_m=margin)
+            oracle = SteppingStoneOracle(params)
+            actions = []
+
+            def act(obs, oracle=oracle, env=env, actions=actions):
+                actions.append(np.asarray(oracle.act(env), np.float32))
+                return actions[-1]
+
+            run_episode(env, act, seed)
+        np.testing.assert_array_equal(result.trajectory.labels, np.stack(actions))
+        labels[margin] = result.trajectory.labels
+    assert not np.array_equal(labels[None], labels[0.02])
+    with pytest.raises(ConfigError, match="teacher_safety_margin_m"):
+        DAggerConfig(teacher_safety_margin_m=0.2).validate()
 
 
 def test_a_tiny_run_trains_and_the_loss_falls(tmp_path):

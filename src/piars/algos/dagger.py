@@ -84,6 +84,8 @@ class DAggerConfig:
     """The ``dagger`` section: the teacher, the rounds and the supervised steps."""
 
     teacher: str = "oracle"             # a name in piars.runtime.rollout.TEACHERS
+    teacher_safety_margin_m: float | None = None  # how far inside an edge the teacher's toe
+                                        # lands; None: its default (OracleParams, 5 mm)
     episodes_per_round: int = 16        # rollouts per round (iteration)
     beta_first: float = 1.0             # the first round's probability that the teacher acts
     beta_decay: float = 0.5             # beta of round i: beta_first * beta_decay ** (i - 1)
@@ -105,6 +107,10 @@ class DAggerConfig:
         if self.teacher not in TEACHERS:
             raise ConfigError(f"dagger.teacher={self.teacher!r} is unknown (allowed: "
                               f"{', '.join(TEACHERS)})")
+        margin = self.teacher_safety_margin_m
+        if margin is not None and not (math.isfinite(margin) and 0.0 <= margin <= 0.05):
+            raise ConfigError(f"dagger.teacher_safety_margin_m={margin} must be in [0, 0.05] m "
+                              "or null (the teacher's default)")
         for name in ("episodes_per_round", "epochs", "batch_size"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
@@ -232,7 +238,7 @@ class DAgger:
             c.env.id, dict(c.env.kwargs), c.env.max_episode_steps, "visual",
             {"config": network}, ("head.",), self.flat.size,
             derive_seed(c.seed, STREAM_DAGGER_ENV), c.seed, c.eval.max_episode_steps,
-            teacher=d.teacher)
+            teacher=d.teacher, teacher_safety_margin_m=d.teacher_safety_margin_m)
         self._owns_backend = backend is None
         self.backend = backend
 

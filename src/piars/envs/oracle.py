@@ -346,9 +346,9 @@ class ImageLimitedOracle(SensorLimitedOracle):
         return images
 
     def _terrain(self, env, stance_height_m: float) -> Terrain:
+        layout = getattr(env.unwrapped.scene, "layout", None)
         self.last_terrain = DepthImageTerrain(self.image_frames(env), stance_height_m,
-                                              self.reach, layout=getattr(env.unwrapped.scene, "layout",
-                                                             None))
+                                              self.reach, layout=layout)
         return self.last_terrain
 
 

@@ -189,9 +189,9 @@ class DepthImageTerrain:
     within that sample's reach (``reach`` times the spacing between neighbouring pixels' rays
     where they cross the stance level, 1.5-2.5 cm where the -v1 cameras see the front feet land,
     more farther out: 0.75 covers the pixel's own footprint, more fills holes from the nearest
-    pixel as a network would interpolate), else ``assumed_height_m`` (unseen). ``gap_drop_m`` = 0.1 m separates the
-    courses' stones (within 7 cm of each other) from the floor under the gaps (13-20 cm below
-    any stone).
+    pixel as a network would interpolate), else ``assumed_height_m`` (unseen). ``gap_drop_m``
+    = 0.1 m separates the courses' stones (within 7 cm of each other) from the floor under the
+    gaps (13-20 cm below any stone).
     """
 
     fixed = False

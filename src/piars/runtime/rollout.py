@@ -23,6 +23,7 @@ import torch
 
 import piars.envs  # noqa: F401  (registers the piars environment ids in this process)
 from piars.env_kwargs import episode_steps
+from piars.envs.oracle import OracleParams
 from piars.errors import ConfigError
 from piars.moments import Moments
 from piars.normalization import MomentsCollector, NormalizerSnapshot
@@ -57,6 +58,9 @@ class WorkerSpec:
     eval_max_episode_steps: int | None = None
     # A name in TEACHERS: the teacher of the specs with a beta (DAgger); None: no teacher.
     teacher: str | None = None
+    # How far inside an edge the teacher's toe lands (OracleParams.safety_margin_m); None:
+    # the teacher's default.
+    teacher_safety_margin_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -121,7 +125,8 @@ def success_rate(flags: Sequence[bool | None]) -> float:
     return float(np.mean(known)) if known else float("nan")
 
 
-# Teachers a worker can hold: name -> "module:class"; a class built without arguments, with
+# Teachers a worker can hold: name -> "module:class"; a class built without arguments (or with
+# its OracleParams), with
 # ``act(env) -> action`` (normalised, reading the env itself) and ``lifting_legs`` (bool (4,):
 # the legs that lift off during the step of the latest act).
 TEACHERS = {
@@ -130,10 +135,15 @@ TEACHERS = {
 }
 
 
-def make_teacher(name: str) -> Any:
+def make_teacher(name: str, safety_margin_m: float | None = None) -> Any:
+    """The teacher called ``name``, its toes ``safety_margin_m`` inside an edge (None: its
+    default)."""
     if name not in TEACHERS:
         raise ConfigError(f"dagger.teacher={name!r} is unknown (allowed: {', '.join(TEACHERS)})")
-    return resolve(TEACHERS[name], f"dagger.teacher={name!r}")()
+    teacher_class = resolve(TEACHERS[name], f"dagger.teacher={name!r}")
+    if safety_margin_m is None:
+        return teacher_class()
+    return teacher_class(OracleParams(safety_margin_m=safety_margin_m))
 
 
 def make_env(env_id: str, kwargs: Mapping[str, Any], max_episode_steps: int | None
@@ -202,7 +212,7 @@ class RolloutWorker:
                                  "record=True")
             # a fresh teacher per episode: nothing it caches carries over from another course,
             # so the labels do not depend on which worker ran which episode before
-            teacher = make_teacher(self.spec.teacher)
+            teacher = make_teacher(self.spec.teacher, self.spec.teacher_safety_margin_m)
             mix = np.random.default_rng(spec.mix_seed)
         labels, lifting, acted = [], [], []
         obs, _ = env.reset(seed=spec.env_seed)
