@@ -1,15 +1,16 @@
 """The sensor-limited oracle's view of the ground: what the current depth frames' rays reach."""
 
 import math
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import piars  # noqa: F401  (registers the ids)
-from piars.envs.oracle import SensorLimitedOracle
+from piars.envs.oracle import ImageLimitedOracle, SensorLimitedOracle
 from piars.envs.physics.world import DepthView
-from piars.envs.terrain_view import DepthFrame, VisibleTerrain
+from piars.envs.terrain_view import DepthFrame, DepthImageTerrain, VisibleTerrain
 from piars.errors import ConfigError
 
 
@@ -107,3 +108,53 @@ def test_the_sensor_oracle_acts_validly_and_needs_cameras():
             SensorLimitedOracle().act(blind)
     finally:
         blind.close()
+
+
+def test_the_image_terrain_reads_each_point_from_its_nearest_pixel():
+    # 20 x 20 pixels over x, y in [-1, 1] (10 cm apart): the floor 1 m below the camera, and
+    # over x > 0 (the image's top half) a drop of 0.5 m: a gap
+    depth = np.full((20, 20), 1.0)
+    depth[:10, :] = 1.5
+    terrain = DepthImageTerrain([DepthFrame(_down_view(), depth, 3.0)], assumed_height_m=0.0)
+    heights = terrain.heights_m(np.array([-0.52, -0.05, 0.05, 0.5, 1.5]), np.zeros(5))
+    # on the floor; the last floor pixel (centre x = -0.05); the first gap pixel; the gap;
+    # beyond the image: unseen, the assumed height
+    assert heights.tolist() == [0.0, 0.0, -math.inf, -math.inf, 0.0]
+    assert terrain.seen(np.array([0.5, 1.5]), np.zeros(2)).tolist() == [True, False]
+    # The edge is placed to a pixel: the true edge at x = 0 reads as the pixels give it.
+    coarse_view = replace(_down_view(), width_px=10, height_px=10)
+    coarse = DepthImageTerrain([DepthFrame(coarse_view, depth[::2, ::2], 3.0)],
+                               assumed_height_m=0.0)
+    # (a 10 x 10 image of the same view: pixels 20 cm apart, the first gap pixel centred at
+    # x = 0.1 and the last floor pixel at x = -0.1; 0.02 m is nearer the floor's)
+    assert coarse.heights_m(np.array([-0.02, 0.02]), np.zeros(2)).tolist() == [0.0, -math.inf]
+    # A point more than gap_drop_m above the stance level (a leg, say) gives no sample.
+    tall = depth.copy()
+    tall[15, 10] = 0.5
+    assert DepthImageTerrain([DepthFrame(_down_view(), tall, 3.0)],
+                             0.0).samples_z.size == depth.size - 1
+    with pytest.raises(ValueError, match="reach"):
+        DepthImageTerrain([], 0.0, reach=0.0)
+
+
+def test_the_image_oracle_reads_the_start_platform_from_the_policys_images():
+    env = _spawned("piars/UnevenSteppingStones-v1")
+    try:
+        oracle = ImageLimitedOracle()
+        action = oracle.act(env)
+        assert action.shape == (20,) and np.all(np.abs(action) <= 1.0)
+        frames = oracle.image_frames(env)
+        assert [f.depth_m.shape for f in frames] == [(24, 32), (24, 32)]
+        base = env.unwrapped
+        position = base.robot.base_position_world
+        platform = base.robot_state().ground_height_m
+        terrain = oracle.last_terrain
+        # where the front feet land (0.20-0.31 m ahead, on the platform): seen, and the
+        # platform's height to the millimetre (the feet's own pixels are left out)
+        ahead = position[0] + np.arange(0.20, 0.31, 0.01)
+        for y in (-0.13, 0.13):
+            lateral = np.full(ahead.shape, position[1] + y)
+            assert terrain.seen(ahead, lateral).all()
+            np.testing.assert_allclose(terrain.heights_m(ahead, lateral), platform, atol=1e-3)
+    finally:
+        env.close()
