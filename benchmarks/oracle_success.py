@@ -104,8 +104,8 @@ class _ExplainingOracle:
     starts with (`first_wrong_foothold`).
     """
 
-    def __init__(self, params: OracleParams | None = None, cameras=None) -> None:
-        super().__init__(params, cameras=cameras)
+    def __init__(self, params: OracleParams | None = None, cameras=None, **options) -> None:
+        super().__init__(params, cameras=cameras, **options)
         self.footholds: list[tuple[int, float, float, bool, float, float]] = []
         self._env = None
 
@@ -141,11 +141,6 @@ class ExplainedSensorOracle(_ExplainingOracle, SensorLimitedOracle):
 
 class ExplainedImageOracle(_ExplainingOracle, ImageLimitedOracle):
     """The image-limited oracle noting its footholds."""
-
-    def __init__(self, params: OracleParams | None = None, cameras=None,
-                 reach: float = 0.75) -> None:
-        super().__init__(params, cameras=cameras)
-        self.reach = float(reach)
 
 
 def make_policy(name: str, course: str, cameras: tuple[DepthCamera, ...],

@@ -44,10 +44,10 @@ from piars.envs.terrain_view import (
 from piars.errors import ConfigError
 
 _MID = 0.5 * (ACTION_LOW + ACTION_HIGH)
+_HALF = 0.5 * (ACTION_HIGH - ACTION_LOW)
 # A pixel of the policy's image nearer by this with the robot rendered than without shows
 # (part of) the robot.
 ROBOT_PIXEL_DEPTH_M = 0.01
-_HALF = 0.5 * (ACTION_HIGH - ACTION_LOW)
 
 
 @dataclass(frozen=True)
@@ -279,10 +279,14 @@ class SensorLimitedOracle(SteppingStoneOracle):
         self.cameras = None if cameras is None else tuple(cameras)
         self.last_terrain: Terrain | None = None
 
+    def _cameras(self, env) -> tuple:
+        """The cameras whose rays count: the ones passed, else the env's own."""
+        return self.cameras if self.cameras is not None else tuple(env.unwrapped.cameras)
+
     def frames(self, env) -> list[DepthFrame]:
         """The current frame of every camera, rendered at the robot's pose."""
         base_env = env.unwrapped
-        cameras = self.cameras if self.cameras is not None else tuple(base_env.cameras)
+        cameras = self._cameras(env)
         if not cameras:
             raise ConfigError("SensorLimitedOracle: the env has no cameras (made with "
                               "cameras=False): pass the cameras whose rays count, e.g. "
@@ -331,9 +335,8 @@ class ImageLimitedOracle(SensorLimitedOracle):
         the ground behind them, but their points are not ground (a policy learns that; the
         planner would take a toe for a stone)."""
         base_env = env.unwrapped
-        cameras = self.cameras if self.cameras is not None else tuple(base_env.cameras)
         images = []
-        for frame, camera in zip(self.frames(env), cameras, strict=True):
+        for frame, camera in zip(self.frames(env), self._cameras(env), strict=True):
             image = policy_image_frame(frame.view, frame.depth_m, camera.depth_range)
             if frame.view.sees_robot:
                 ground_only = replace(frame.view, sees_robot=False)
