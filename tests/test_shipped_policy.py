@@ -8,8 +8,18 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from piars.cli import main
+from piars.deploy import (
+    ControlLoop,
+    ExportedPolicy,
+    LogRecorder,
+    ReplayRobot,
+    SimRobot,
+    TrainingTimePolicy,
+)
 from piars.experiment.campaign import best_run
 from piars.experiment.evaluate import evaluate_run
 from piars.experiment.pretrained import (
@@ -18,6 +28,7 @@ from piars.experiment.pretrained import (
     package_size_bytes,
     pretrained_run_dir,
 )
+from piars.experiment.run_folder import load_trained_policy
 
 ROOT = Path(__file__).parents[1]
 CAMPAIGN = json.loads((ROOT / "docs" / "results" / "campaign.json").read_text())
@@ -55,3 +66,27 @@ def test_a_shipped_policy_repeats_its_check_courses(name):
         assert episodes == check["episodes"]
         assert crossed == pytest.approx(check["success_rate"] * episodes, abs=1)
     assert package_size_bytes(pretrained_run_dir(name)) < 5e6
+
+
+@pytest.mark.parametrize("name", available())
+def test_a_shipped_policy_renders_exports_and_drives_the_deploy_loop(name, tmp_path):
+    """`render` and `export --pretrained NAME` work on it, and on the robot side of the deploy
+    loop the exported file sends, on the same raw 640x480 frames, the commands that the
+    training-time policy sent (the simulator seen as a robot, its task's own cameras)."""
+    assert main(["render", "--pretrained", name, "--seconds", "0.1",
+                 "--out", str(tmp_path / "shipped.gif")]) == 0
+    assert (tmp_path / "shipped.gif").stat().st_size > 0
+    exported = tmp_path / f"{name}.pt"
+    assert main(["export", "--pretrained", name, "--out", str(exported)]) == 0
+    trained = load_trained_policy(pretrained_run_dir(name))
+    robot = SimRobot(metadata(name)["task"], seed=7, env_kwargs={"time_limit_s": 1.0})
+    recorder = LogRecorder(robot.policy_dt_s)
+    with robot:
+        ControlLoop(robot, TrainingTimePolicy(trained), realtime=False,
+                    on_step=recorder).run(max_steps=6)
+    replay = ReplayRobot(recorder.save(tmp_path / "log.npz"))
+    stats = ControlLoop(replay, ExportedPolicy(exported), realtime=False).run()
+    assert stats.steps == 6 and stats.stopped_by == "log_end"
+    assert np.abs(replay.sent_commands - replay.recorded_commands).max() <= 1e-5
+    # a trained policy's commands change with what it sees, so the match is not trivial
+    assert np.abs(np.diff(replay.recorded_commands, axis=0)).max() > 1e-3
