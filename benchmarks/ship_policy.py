@@ -18,8 +18,8 @@ A run outside the campaign (the DAgger student, docs/DAGGER.md) ships with `--ru
 --name NAME`: its check is `--check-episodes` of the final courses (seed `--final-seed`, at
 `--time-limit-s`), recorded in its own `policy.json` only.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/ship_policy.py --run runs/dagger/stones-mse-s0 \
-        --name uneven_stepping_stones_student --check-episodes 50
+    OPENBLAS_NUM_THREADS=1 python benchmarks/ship_policy.py --run runs/dagger/stones-margin2-s0 \
+        --name uneven_stepping_stones_student --check-episodes 50 --description "..."
 
 Prints `SHIPPED name=<name> source_run=<run> check_distance_m=<x> check_success_rate=<x>`.
 """
@@ -62,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="with --run: the seed stream of the check courses")
     p.add_argument("--time-limit-s", type=float, default=40.0,
                    help="with --run: the check courses' time limit")
+    p.add_argument("--description", default=None,
+                   help="with --run: the shipped config's description (default: the run's)")
     args = p.parse_args(argv)
     if (args.run is None) != (args.name is None):
         p.error("--run and --name go together (a run outside the campaign needs a name)")
@@ -124,7 +126,8 @@ def ship_run(args: argparse.Namespace) -> int:
     info = {"task": config["env"]["id"], "seed": config["seed"],
             "final_courses": {"seed": args.final_seed, "episodes": args.check_episodes,
                               "time_limit_s": args.time_limit_s}}
-    dest = package_policy(args.run, args.name, root=args.pretrained_root, info=info)
+    dest = package_policy(args.run, args.name, root=args.pretrained_root, info=info,
+                          description=args.description)
     summary, _ = check_shipped(dest, args.check_episodes, args.final_seed, args.time_limit_s)
     size_mb = package_size_bytes(dest) / 1e6
     print(f"SHIPPED name={args.name} source_run={args.run.name} "

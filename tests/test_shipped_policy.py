@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from piars.cli import main
+from piars.cli import DEMO_PRESET, main
+from piars.config import load_config
 from piars.deploy import (
     ControlLoop,
     ExportedPolicy,
@@ -27,6 +28,7 @@ from piars.experiment.pretrained import (
     metadata,
     package_size_bytes,
     pretrained_run_dir,
+    shipped_for,
 )
 from piars.experiment.run_folder import load_trained_policy
 
@@ -90,3 +92,11 @@ def test_a_shipped_policy_renders_exports_and_drives_the_deploy_loop(name, tmp_p
     assert np.abs(replay.sent_commands - replay.recorded_commands).max() <= 1e-5
     # a trained policy's commands change with what it sees, so the match is not trivial
     assert np.abs(np.diff(replay.recorded_commands, axis=0)).max() > 1e-3
+
+
+def test_the_demo_films_the_searched_stones_policy_then_the_student():
+    demo_task = load_config(DEMO_PRESET).env.id
+    searched, student = shipped_for(demo_task)  # what `piars demo` films, in order
+    assert metadata(searched)["algo"] == "piars"
+    assert student == "uneven_stepping_stones_student"
+    assert metadata(student)["algo"] == "dagger"
