@@ -223,7 +223,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "eval", help="success rate, return and terminations of a run's policy on a task",
         description="Evaluate the latest checkpoint of RUN_DIR; writes RUN_DIR/eval.json "
-                    "(eval-<task>.json with --task).")
+                    "(eval-<task>.json with --task; -<engine> added with --engine).")
     p.add_argument("run_dir", metavar="RUN_DIR", nargs="?")
     p.add_argument("--pretrained", metavar="NAME",
                    help="a policy shipped with piars instead of RUN_DIR (nothing is written)")
