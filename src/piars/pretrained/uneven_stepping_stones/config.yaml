@@ -1,4 +1,4 @@
-description: 'PI-ARS seed 0 of the campaign in docs/results/campaign.json: 5024 training
+description: 'PI-ARS seed 0 of the first campaign (git show b30506e:docs/results/campaign.json): 5024 training
   episodes on piars/UnevenSteppingStones-v0, 16 directions, top 8, step size 0.02,
   noise 0.02; on the 50 final courses 1.88 m, success 0.00'
 algo: piars
