@@ -3,7 +3,6 @@ the measurement line printed beside it by the function that prints it."""
 
 from __future__ import annotations
 
-import importlib.util
 import re
 from pathlib import Path
 
@@ -12,19 +11,14 @@ MEASURED = re.compile(r"CPU time: (?P<step>[\d.]+) ms per step .*reset (?P<reset
                       r", (?P<steps>\d+) steps per full episode, (?P<dirs>\d+) directions")
 
 
-def _scaling():
-    spec = importlib.util.spec_from_file_location("scaling", ROOT / "benchmarks" / "scaling.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_the_cluster_sizing_table_is_the_benchmark_s_arithmetic_on_its_printed_measurement():
+def test_the_cluster_sizing_table_is_the_benchmark_s_arithmetic_on_its_printed_measurement(
+        load_script):
     text = (ROOT / "docs" / "CLUSTER.md").read_text()
     match = MEASURED.search(text)
     assert match, "docs/CLUSTER.md lost the figure-5 output line of benchmarks/scaling.py"
-    table = _scaling().sizing_table(float(match["step"]), float(match["reset"]),
-                                    int(match["steps"]), int(match["dirs"]))
+    scaling = load_script("benchmarks/scaling.py")
+    table = scaling.sizing_table(float(match["step"]), float(match["reset"]),
+                                 int(match["steps"]), int(match["dirs"]))
     assert table in text, "docs/CLUSTER.md's sizing table is not what the benchmark prints"
     # BENCHMARKS.md quotes the same run: its core-hours are the table's
     benchmarks = (ROOT / "docs" / "BENCHMARKS.md").read_text()

@@ -54,16 +54,10 @@ def test_ppo_trains_a_few_hundred_steps_with_the_extractor():
     venv.close()
 
 
-def test_the_ppo_example_wraps_its_envs_in_monitor_so_sb3_logs_episode_returns():
-    import importlib.util
-    from pathlib import Path
-
+def test_the_ppo_example_wraps_its_envs_in_monitor_so_sb3_logs_episode_returns(load_script):
     from stable_baselines3.common.monitor import Monitor
 
-    path = Path(__file__).resolve().parents[1] / "examples" / "ppo_stepping_stones.py"
-    spec = importlib.util.spec_from_file_location("ppo_stepping_stones", path)
-    example = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(example)
+    example = load_script("examples/ppo_stepping_stones.py")
     env = example.make_env(0.1)()
     try:
         assert isinstance(env, Monitor)
